@@ -1,0 +1,65 @@
+#!/usr/bin/env bash
+# Installs everything the build, the demo and the tests need on a fresh machine, and checks the rest.
+# Idempotent: a second run only checks. Run as root for the system parts (apt, loopback multicast, sysctl);
+# as another user it says what is missing and how to fix it.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+
+say() { printf 'bootstrap: %s\n' "$*" >&2; }
+die() { say "ERROR: $*"; exit 1; }
+is_root() { [ "$(id -u)" = 0 ]; }
+
+# --- Debian packages ------------------------------------------------------------------------------
+# javac + java: the Java interop test compiles a subscriber against the real lcm.jar.
+# iproute2: the loopback multicast route. procps: sysctl. xvfb: lcm-spy headless.
+need_pkgs=()
+command -v javac >/dev/null || need_pkgs+=(default-jdk-headless)
+command -v ip >/dev/null || need_pkgs+=(iproute2)
+command -v sysctl >/dev/null || need_pkgs+=(procps)
+command -v Xvfb >/dev/null || need_pkgs+=(xvfb)
+if [ ${#need_pkgs[@]} -gt 0 ]; then
+    is_root || die "missing Debian packages: ${need_pkgs[*]} (run: sudo apt-get install -y ${need_pkgs[*]})"
+    say "installing Debian packages: ${need_pkgs[*]}"
+    DEBIAN_FRONTEND=noninteractive apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need_pkgs[@]}" >/dev/null
+fi
+
+# --- Python virtualenv under the repo ---------------------------------------------------------------
+venv="$root/.venv"
+req="$root/tools/requirements.txt"
+stamp="$venv/.requirements.sha256"
+want="$(sha256sum "$req" | cut -d' ' -f1)"
+if [ ! -x "$venv/bin/python" ]; then
+    say "creating $venv"
+    python3 -m venv "$venv"
+fi
+if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
+    say "installing Python packages from tools/requirements.txt"
+    "$venv/bin/pip" install -q --disable-pip-version-check -r "$req"
+    echo "$want" >"$stamp"
+fi
+
+# --- Loopback multicast ---------------------------------------------------------------------------
+# LCM's udpm provider sends to 239.255.76.67; on a machine without a multicast route (containers, CI)
+# the packets go nowhere. Our tests and the demo use loopback only.
+if ! ip link show lo | grep -q MULTICAST; then
+    is_root || die "loopback has no MULTICAST flag (run: sudo ip link set lo multicast on)"
+    ip link set lo multicast on
+fi
+if ! ip route show table all | grep -q '^multicast 224.0.0.0/4\|^224.0.0.0/4'; then
+    is_root || die "no multicast route on loopback (run: sudo ip route add 224.0.0.0/4 dev lo)"
+    say "adding route 224.0.0.0/4 dev lo"
+    ip route add 224.0.0.0/4 dev lo
+fi
+
+# --- Socket receive buffers -------------------------------------------------------------------------
+# A 640x480 RGB-D frame is ~1.5 MB in ~24 fragments; the kernel default receive buffer (~208 KiB) drops
+# most of them. LCM's recv_buf_size URL option is capped by net.core.rmem_max.
+want_rmem=16777216
+have_rmem="$(sysctl -n net.core.rmem_max)"
+if [ "$have_rmem" -lt "$want_rmem" ]; then
+    is_root || die "net.core.rmem_max is $have_rmem, need $want_rmem (run: sudo sysctl -w net.core.rmem_max=$want_rmem)"
+    sysctl -qw net.core.rmem_max="$want_rmem"
+fi
+say "ok: venv $venv, loopback multicast, rmem_max $(sysctl -n net.core.rmem_max)"

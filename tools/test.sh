@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# The whole test suite, Rust and Python, from a fresh machine: installs what it needs, then runs
+# formatting and lint checks, every Rust test target, and the cross-language tests.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+"$root/tools/bootstrap.sh"
+export PATH="$root/.venv/bin:$PATH"
+
+step() { printf '\n=== %s\n' "$*"; }
+
+step "cargo fmt --check"
+cargo fmt --all --check
+step "cargo clippy (all targets, warnings are errors)"
+cargo clippy --workspace --all-targets --quiet -- -D warnings
+step "ruff"
+ruff check --quiet tools tests models
+step "cargo test (all targets in one invocation so features unify)"
+cargo test --workspace --all-targets
+if find tests models -name 'test_*.py' -print -quit 2>/dev/null | grep -q .; then
+    step "pytest"
+    python -m pytest -q tests models
+fi
