@@ -1,0 +1,1 @@
+//! Placeholder; its owner fills it in this session.
