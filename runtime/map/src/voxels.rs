@@ -1,0 +1,225 @@
+//! Block-hashed voxel storage over a pool allocated once.
+//!
+//! A block is 8×8×8 voxels. Voxel data is structure-of-arrays over the whole pool: the voxel with global index
+//! `slot * 512 + local` lives at that index in every array, so a voxel is a `u32` and neighbours in one block are
+//! an add away. The block index is a `HashMap` reserved for the pool's capacity, so it never re-allocates.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hash, Hasher};
+
+/// Voxels per block edge.
+pub const BLOCK_EDGE: i32 = 8;
+/// Voxels per block.
+pub const BLOCK_VOXELS: usize = 512;
+/// `class` of a voxel nothing has hit.
+pub const EMPTY: u8 = u8::MAX;
+/// "No object" / "no voxel" index.
+pub const NONE: u32 = u32::MAX;
+/// Bytes per voxel: class u8, score f32, object u32, list next u32 and prev u32, flood-fill mark u32, flood-fill
+/// queue u32.
+pub const VOXEL_BYTES: usize = 1 + 4 + 4 + 4 + 4 + 4 + 4;
+/// Bytes of one block's header: key 12, last seen 8, occupied 2, in-use 1, eviction scratch 16, free list 4, plus
+/// one hash-index entry (16 B key/value + 1 control byte, at the index's 7/8 load: ~20 B).
+pub const BLOCK_HEADER_BYTES: usize = 12 + 8 + 2 + 1 + 16 + 4 + 20;
+/// Bytes of one block, voxels and header.
+pub const BLOCK_BYTES: usize = BLOCK_VOXELS * VOXEL_BYTES + BLOCK_HEADER_BYTES;
+/// Block coordinates are kept within ±2^24 blocks of the origin (±838 km at 0.05 m voxels); farther points are
+/// dropped.
+pub const MAX_BLOCK_COORD: i32 = 1 << 24;
+
+/// Integer block coordinates, hashed with one multiply per coordinate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BlockKey(pub [i32; 3]);
+
+impl Hash for BlockKey {
+    fn hash<H: Hasher>(&self, state: &mut H) {
+        let [x, y, z] = self.0.map(|c| u64::from(c as u32));
+        state.write_u64(
+            x.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                ^ y.wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+                ^ z.wrapping_mul(0x1656_67B1_9E37_79F9),
+        );
+    }
+}
+
+/// Passes the already mixed key through, folding the high bits down for the table index.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 = (self.0.rotate_left(8) ^ u64::from(*b)).wrapping_mul(0x100_0000_01B3);
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = v ^ (v >> 29);
+    }
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+/// Splits a voxel key into its block key and index inside the block.
+#[inline]
+pub fn split_key(key: [i32; 3]) -> (BlockKey, usize) {
+    let b = BlockKey([key[0] >> 3, key[1] >> 3, key[2] >> 3]);
+    let local = (key[0] & 7) as usize | (((key[1] & 7) as usize) << 3) | (((key[2] & 7) as usize) << 6);
+    (b, local)
+}
+
+/// The pool: per-voxel arrays, per-block headers, the index and a free list, all sized once.
+#[derive(Debug)]
+pub struct VoxelPool {
+    /// Class with the largest score that ever hit the voxel, or [`EMPTY`].
+    pub class: Vec<u8>,
+    /// That score.
+    pub score: Vec<f32>,
+    /// Object slot of the voxel, or [`NONE`].
+    pub object: Vec<u32>,
+    /// Next voxel in the object's circular list.
+    pub next: Vec<u32>,
+    /// Previous voxel in the object's circular list.
+    pub prev: Vec<u32>,
+    /// Flood-fill visit stamp.
+    pub mark: Vec<u32>,
+    /// Flood-fill queue (a voxel is queued at most once per fill).
+    pub queue: Vec<u32>,
+    /// Block coordinates of each slot.
+    pub block_key: Vec<BlockKey>,
+    /// Frame sequence number at which each slot was last hit.
+    pub block_last_seen: Vec<u64>,
+    /// Occupied voxels in each slot.
+    pub block_occupied: Vec<u16>,
+    /// Whether each slot is in use.
+    pub block_in_use: Vec<bool>,
+    /// Eviction ordering scratch: (distance band, last seen, slot).
+    pub evict_scratch: Vec<(u32, u64, u32)>,
+    free: Vec<u32>,
+    index: HashMap<BlockKey, u32, BuildHasherDefault<KeyHasher>>,
+    cache: (BlockKey, u32),
+    capacity_blocks: usize,
+}
+
+impl VoxelPool {
+    /// A pool of `capacity_blocks` blocks, every array allocated now.
+    pub fn new(capacity_blocks: usize) -> Self {
+        let voxels = capacity_blocks * BLOCK_VOXELS;
+        let mut index = HashMap::with_hasher(BuildHasherDefault::default());
+        index.reserve(capacity_blocks);
+        Self {
+            class: vec![EMPTY; voxels],
+            score: vec![0.0; voxels],
+            object: vec![NONE; voxels],
+            next: vec![NONE; voxels],
+            prev: vec![NONE; voxels],
+            mark: vec![0; voxels],
+            queue: vec![0; voxels],
+            block_key: vec![BlockKey([0; 3]); capacity_blocks],
+            block_last_seen: vec![0; capacity_blocks],
+            block_occupied: vec![0; capacity_blocks],
+            block_in_use: vec![false; capacity_blocks],
+            evict_scratch: Vec::with_capacity(capacity_blocks),
+            free: (0..capacity_blocks as u32).rev().collect(),
+            index,
+            cache: (BlockKey([i32::MIN; 3]), NONE),
+            capacity_blocks,
+        }
+    }
+
+    /// Bytes actually reserved by the pool's allocations.
+    pub fn reserved_bytes(&self) -> usize {
+        self.class.capacity()
+            + 4 * (self.score.capacity()
+                + self.object.capacity()
+                + self.next.capacity()
+                + self.prev.capacity()
+                + self.mark.capacity()
+                + self.queue.capacity()
+                + self.free.capacity())
+            + 12 * self.block_key.capacity()
+            + 8 * self.block_last_seen.capacity()
+            + 2 * self.block_occupied.capacity()
+            + self.block_in_use.capacity()
+            + 16 * self.evict_scratch.capacity()
+            + (16 + 1) * self.index.capacity()
+    }
+
+    /// Blocks the pool can hold.
+    pub fn capacity_blocks(&self) -> usize {
+        self.capacity_blocks
+    }
+
+    /// Blocks in use.
+    pub fn blocks_in_use(&self) -> usize {
+        self.index.len()
+    }
+
+    /// Slot of a block, through a one-entry cache.
+    #[inline]
+    pub fn find_block(&mut self, key: BlockKey) -> Option<u32> {
+        if self.cache.0 == key {
+            return Some(self.cache.1);
+        }
+        let slot = *self.index.get(&key)?;
+        self.cache = (key, slot);
+        Some(slot)
+    }
+
+    /// Global voxel index of an existing, occupied voxel.
+    #[inline]
+    pub fn find_voxel(&mut self, key: [i32; 3]) -> Option<u32> {
+        let (b, local) = split_key(key);
+        let slot = self.find_block(b)?;
+        let v = slot * BLOCK_VOXELS as u32 + local as u32;
+        (self.class[v as usize] != EMPTY).then_some(v)
+    }
+
+    /// Takes a free slot for `key` (the caller evicts first when none is free).
+    pub fn alloc_block(&mut self, key: BlockKey, seq: u64) -> Option<u32> {
+        let slot = self.free.pop()?;
+        self.index.insert(key, slot);
+        let s = slot as usize;
+        self.block_key[s] = key;
+        self.block_last_seen[s] = seq;
+        self.block_occupied[s] = 0;
+        self.block_in_use[s] = true;
+        self.cache = (key, slot);
+        Some(slot)
+    }
+
+    /// Whether a slot can be handed out without evicting.
+    pub fn has_free_block(&self) -> bool {
+        !self.free.is_empty()
+    }
+
+    /// Returns an emptied slot to the free list (its voxels must already be cleared).
+    pub fn release_block(&mut self, slot: u32) {
+        let s = slot as usize;
+        self.index.remove(&self.block_key[s]);
+        self.block_in_use[s] = false;
+        self.block_occupied[s] = 0;
+        if self.cache.1 == slot {
+            self.cache = (BlockKey([i32::MIN; 3]), NONE);
+        }
+        self.free.push(slot);
+    }
+
+    /// Voxel key of a global voxel index.
+    #[inline]
+    pub fn voxel_key(&self, v: u32) -> [i32; 3] {
+        let slot = v as usize / BLOCK_VOXELS;
+        let local = v as usize % BLOCK_VOXELS;
+        let b = self.block_key[slot].0;
+        [
+            b[0] * BLOCK_EDGE + (local & 7) as i32,
+            b[1] * BLOCK_EDGE + ((local >> 3) & 7) as i32,
+            b[2] * BLOCK_EDGE + (local >> 6) as i32,
+        ]
+    }
+
+    /// Keys of the blocks in use (for tests and snapshots).
+    pub fn block_keys(&self) -> Vec<[i32; 3]> {
+        self.index.keys().map(|k| k.0).collect()
+    }
+}
