@@ -242,10 +242,16 @@ pub trait Field: Sized {
         Ok(())
     }
 
-    /// The value as `lookaround spy --json` prints it: numbers, booleans and strings as themselves
-    /// (non-finite floats as `null`), structs as objects, arrays of up to [`JSON_ARRAY_MAX`] elements as their
-    /// values and longer ones as `{"len": N, "crc32": "xxxxxxxx"}` over the encoded bytes of their elements.
-    fn to_json(&self) -> Value;
+    /// The value as `lookaround spy --json` prints it: [`JsonStyle::SPY`].
+    fn to_json(&self) -> Value {
+        self.to_json_with(&JsonStyle::SPY)
+    }
+
+    /// The value as JSON: numbers, booleans and strings as themselves (non-finite floats as `null`), structs
+    /// as objects with every member by name, arrays of up to `style.max_array` elements as their values and
+    /// longer ones as `{"len": N, "crc32": "xxxxxxxx"}`, the CRC-32 (IEEE) of the encoded bytes of their
+    /// elements, in lower-case hex.
+    fn to_json_with(&self, style: &JsonStyle) -> Value;
 
     /// Appends every element of `values` (all of each, whatever its dimensions).
     fn encode_many(values: &[Self], out: &mut Vec<u8>) {
@@ -269,8 +275,28 @@ pub trait Field: Sized {
     }
 }
 
-/// Arrays up to this many elements appear in JSON as their values; longer ones as length and checksum.
-pub const JSON_ARRAY_MAX: usize = 16;
+/// How [`Field::to_json_with`] writes a value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct JsonStyle {
+    /// Arrays up to this many elements appear as their values; longer ones as length and checksum.
+    pub max_array: usize,
+    /// `float`s as the exact value of the `f32` (0.1f32 is 0.10000000149011612) rather than its shortest
+    /// decimal form (0.1), so that a reader that rounds to `f32` gets the same bits back.
+    pub exact_floats: bool,
+}
+
+impl JsonStyle {
+    /// `lookaround spy --json`: arrays of up to 16 elements, shortest decimal floats.
+    pub const SPY: JsonStyle = JsonStyle {
+        max_array: 16,
+        exact_floats: false,
+    };
+    /// Everything, exactly: for tests that rebuild a message from its JSON.
+    pub const FULL: JsonStyle = JsonStyle {
+        max_array: usize::MAX,
+        exact_floats: true,
+    };
+}
 
 macro_rules! numeric_field {
     ($t:ty, $size:expr, $json:expr) => {
@@ -293,9 +319,9 @@ macro_rules! numeric_field {
             ) -> Result<Self, DecodeError> {
                 Ok(<$t>::from_be_bytes(r.take_array()?))
             }
-            fn to_json(&self) -> Value {
-                let f: fn(&$t) -> Value = $json;
-                f(self)
+            fn to_json_with(&self, style: &JsonStyle) -> Value {
+                let f: fn(&$t, &JsonStyle) -> Value = $json;
+                f(self, style)
             }
             fn encode_many(values: &[Self], out: &mut Vec<u8>) {
                 out.reserve(values.len() * $size);
@@ -322,18 +348,20 @@ macro_rules! numeric_field {
     };
 }
 
-numeric_field!(i8, 1, |v| Value::from(*v));
-numeric_field!(i16, 2, |v| Value::from(*v));
-numeric_field!(i32, 4, |v| Value::from(*v));
-numeric_field!(i64, 8, |v| Value::from(*v));
-// f32 goes through its shortest decimal form, so 0.1f32 prints as 0.1 and not 0.10000000149011612.
-numeric_field!(f32, 4, |v| v
-    .to_string()
-    .parse::<f64>()
-    .ok()
-    .map(Value::from)
-    .unwrap_or(Value::Null));
-numeric_field!(f64, 8, |v| serde_json::Number::from_f64(*v)
+numeric_field!(i8, 1, |v, _| Value::from(*v));
+numeric_field!(i16, 2, |v, _| Value::from(*v));
+numeric_field!(i32, 4, |v, _| Value::from(*v));
+numeric_field!(i64, 8, |v, _| Value::from(*v));
+numeric_field!(f32, 4, |v, style| {
+    let wide = if style.exact_floats {
+        Some(f64::from(*v))
+    } else {
+        v.to_string().parse::<f64>().ok()
+    };
+    wide.and_then(serde_json::Number::from_f64)
+        .map_or(Value::Null, Value::Number)
+});
+numeric_field!(f64, 8, |v, _| serde_json::Number::from_f64(*v)
     .map_or(Value::Null, Value::Number));
 
 impl Field for u8 {
@@ -351,7 +379,7 @@ impl Field for u8 {
     fn decode_dims(r: &mut Reader<'_>, _field: &'static str, _dims: &[i64]) -> Result<Self, DecodeError> {
         Ok(r.take_array::<1>()?[0])
     }
-    fn to_json(&self) -> Value {
+    fn to_json_with(&self, _style: &JsonStyle) -> Value {
         Value::from(*self)
     }
     fn encode_many(values: &[Self], out: &mut Vec<u8>) {
@@ -377,7 +405,7 @@ impl Field for bool {
     fn decode_dims(r: &mut Reader<'_>, _field: &'static str, _dims: &[i64]) -> Result<Self, DecodeError> {
         Ok(r.take_array::<1>()?[0] != 0)
     }
-    fn to_json(&self) -> Value {
+    fn to_json_with(&self, _style: &JsonStyle) -> Value {
         Value::Bool(*self)
     }
 }
@@ -401,14 +429,14 @@ impl Field for String {
     fn decode_dims(r: &mut Reader<'_>, field: &'static str, _dims: &[i64]) -> Result<Self, DecodeError> {
         r.string(field)
     }
-    fn to_json(&self) -> Value {
+    fn to_json_with(&self, _style: &JsonStyle) -> Value {
         Value::String(self.clone())
     }
 }
 
-fn array_json<T: Field>(values: &[T]) -> Value {
-    if values.len() <= JSON_ARRAY_MAX {
-        Value::Array(values.iter().map(Field::to_json).collect())
+fn array_json<T: Field>(values: &[T], style: &JsonStyle) -> Value {
+    if values.len() <= style.max_array {
+        Value::Array(values.iter().map(|v| v.to_json_with(style)).collect())
     } else {
         let mut bytes = Vec::new();
         T::encode_many(values, &mut bytes);
@@ -518,8 +546,8 @@ impl<T: Field> Field for Vec<T> {
     fn check_lengths(&self) -> Result<(), EncodeError> {
         self.iter().try_for_each(Field::check_lengths)
     }
-    fn to_json(&self) -> Value {
-        array_json(self)
+    fn to_json_with(&self, style: &JsonStyle) -> Value {
+        array_json(self, style)
     }
 }
 
@@ -558,8 +586,8 @@ impl<T: Field, const N: usize> Field for [T; N] {
     fn check_lengths(&self) -> Result<(), EncodeError> {
         self.iter().try_for_each(Field::check_lengths)
     }
-    fn to_json(&self) -> Value {
-        array_json(self)
+    fn to_json_with(&self, style: &JsonStyle) -> Value {
+        array_json(self, style)
     }
 }
 

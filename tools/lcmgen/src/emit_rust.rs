@@ -374,6 +374,7 @@ impl Emitter<'_> {
         lengths: &[(&Member, Vec<(&Member, usize)>)],
     ) {
         let package = s.name.package.as_str();
+        let codec = self.opts.codec_path.clone();
         let is_length = |m: &Member| lengths.iter().any(|(l, _)| l.name == m.name);
         let lets: Vec<String> = lengths
             .iter()
@@ -421,9 +422,10 @@ impl Emitter<'_> {
         self.line(ind + 1, "}");
 
         // encode
+        let out = if s.members.is_empty() { "_out" } else { "out" };
         self.line(
             ind + 1,
-            "fn encode_dims(&self, _dims: &[usize], out: &mut Vec<u8>) {",
+            &format!("fn encode_dims(&self, _dims: &[usize], {out}: &mut Vec<u8>) {{"),
         );
         for l in &lets {
             self.line(ind + 2, l);
@@ -516,13 +518,18 @@ impl Emitter<'_> {
         self.line(ind + 1, "}");
 
         // json
-        self.line(ind + 1, "fn to_json(&self) -> serde_json::Value {");
-        self.line(ind + 2, "let mut map = serde_json::Map::new();");
+        let style = if s.members.is_empty() { "_style" } else { "style" };
+        self.line(
+            ind + 1,
+            &format!("fn to_json_with(&self, {style}: &{codec}::JsonStyle) -> serde_json::Value {{"),
+        );
+        let map_mut = if s.members.is_empty() { "" } else { "mut " };
+        self.line(ind + 2, &format!("let {map_mut}map = serde_json::Map::new();"));
         for m in &s.members {
             self.line(
                 ind + 2,
                 &format!(
-                    "map.insert({:?}.to_owned(), self.{}.to_json());",
+                    "map.insert({:?}.to_owned(), self.{}.to_json_with(style));",
                     m.name,
                     field_ident(&m.name)
                 ),
