@@ -1,0 +1,305 @@
+//! Surface appearance: materials, texture patterns and the *appearance domain* they are drawn from.
+//!
+//! Geometry and appearance are drawn from separate streams: the same scene seed under two domains
+//! gives the same rooms and furniture with different colours, patterns and lighting, which is how a
+//! detector trained on one domain is shown a shift on another ([`crate::Scene::restyle`]).
+
+use serde::{Deserialize, Serialize};
+
+use crate::class::{DistractorKind, ObjectClass, ObjectKind};
+use crate::rng::{self, Rng};
+
+/// A texture pattern evaluated at the world position of a surface point.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Pattern {
+    /// One colour.
+    Plain,
+    /// Horizontal bands of the accent colour.
+    Stripes,
+    /// A 3D checkerboard of base and accent.
+    Checker,
+    /// Per-cell random brightness (fabric, stone).
+    Speckle,
+}
+
+/// How a surface looks.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Material {
+    /// Base colour, linear-ish sRGB 0..255.
+    pub rgb: [u8; 3],
+    /// Second colour used by the pattern.
+    pub accent_rgb: [u8; 3],
+    /// Pattern kind.
+    pub pattern: Pattern,
+    /// Pattern period (m).
+    pub pattern_scale_m: f64,
+}
+
+impl Material {
+    /// The albedo (0..1 per channel) at world point `p`.
+    #[must_use]
+    pub fn albedo(&self, p: [f64; 3]) -> [f32; 3] {
+        let base = self.rgb.map(|c| f32::from(c) / 255.0);
+        let accent = self.accent_rgb.map(|c| f32::from(c) / 255.0);
+        let inv = 1.0 / self.pattern_scale_m.max(1e-3);
+        match self.pattern {
+            Pattern::Plain => base,
+            Pattern::Stripes => {
+                if ((p[2] * inv).floor() as i64) & 1 == 0 {
+                    base
+                } else {
+                    accent
+                }
+            }
+            Pattern::Checker => {
+                let k =
+                    (p[0] * inv).floor() as i64 + (p[1] * inv).floor() as i64 + (p[2] * inv).floor() as i64;
+                if k & 1 == 0 { base } else { accent }
+            }
+            Pattern::Speckle => {
+                let h = rng::hash(&[
+                    (p[0] * inv).floor() as i64 as u64,
+                    (p[1] * inv).floor() as i64 as u64,
+                    (p[2] * inv).floor() as i64 as u64,
+                ]);
+                let f = 0.8 + 0.4 * rng::unit(h) as f32;
+                base.map(|c| (c * f).min(1.0))
+            }
+        }
+    }
+}
+
+/// The two materials of an object: its main body and a secondary part (bedding, screen, foliage).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectAppearance {
+    /// Body material.
+    pub main: Material,
+    /// Secondary material.
+    pub secondary: Material,
+}
+
+/// Materials of the building.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StructureAppearance {
+    /// Walls.
+    pub wall: Material,
+    /// Floor.
+    pub floor: Material,
+    /// Ceiling.
+    pub ceiling: Material,
+}
+
+/// The distribution appearances are drawn from. Two domains with different fields give a visible
+/// shift in colour, texture and lighting for the same geometry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AppearanceDomain {
+    /// Name, for files and logs.
+    pub name: String,
+    /// Mixed into every appearance draw, so domains differ even for the same scene seed.
+    pub salt: u64,
+    /// Added to every class's typical hue (degrees).
+    pub hue_shift_deg: f64,
+    /// Spread of hue around the typical hue (degrees, uniform ±).
+    pub hue_spread_deg: f64,
+    /// Saturation range [lo, hi] for object main colours (0..1).
+    pub saturation: [f64; 2],
+    /// Value (brightness) range [lo, hi] for object main colours (0..1).
+    pub value: [f64; 2],
+    /// Relative weights of the patterns [plain, stripes, checker, speckle].
+    pub pattern_weights: [f64; 4],
+    /// Pattern period range [lo, hi] (m).
+    pub pattern_scale_m: [f64; 2],
+    /// Wall colour value range [lo, hi] (0..1); walls are low-saturation.
+    pub wall_value: [f64; 2],
+    /// Ambient light share of the shading (0..1); the rest is directional.
+    pub ambient: f64,
+    /// Direction towards the light in the world frame (need not be unit).
+    pub light_dir: [f64; 3],
+}
+
+impl Default for AppearanceDomain {
+    fn default() -> Self {
+        Self::home()
+    }
+}
+
+impl AppearanceDomain {
+    /// The default domain: warm homes, mostly plain and speckled fabrics, light from above.
+    #[must_use]
+    pub fn home() -> Self {
+        Self {
+            name: "home".into(),
+            salt: 0,
+            hue_shift_deg: 0.0,
+            hue_spread_deg: 25.0,
+            saturation: [0.25, 0.65],
+            value: [0.35, 0.85],
+            pattern_weights: [0.5, 0.15, 0.1, 0.25],
+            pattern_scale_m: [0.08, 0.25],
+            wall_value: [0.75, 0.95],
+            ambient: 0.45,
+            light_dir: [0.3, 0.2, 1.0],
+        }
+    }
+
+    /// A shifted domain: cooler hues, stronger patterns, darker walls, light from the side.
+    #[must_use]
+    pub fn shifted() -> Self {
+        Self {
+            name: "shifted".into(),
+            salt: 0x5eed_0001,
+            hue_shift_deg: 140.0,
+            hue_spread_deg: 60.0,
+            saturation: [0.1, 0.9],
+            value: [0.2, 0.95],
+            pattern_weights: [0.15, 0.3, 0.35, 0.2],
+            pattern_scale_m: [0.04, 0.15],
+            wall_value: [0.45, 0.7],
+            ambient: 0.3,
+            light_dir: [1.0, -0.6, 0.5],
+        }
+    }
+
+    /// Draws the appearance of one object from this domain; `seed` is the object's appearance seed.
+    #[must_use]
+    pub fn object(&self, kind: ObjectKind, seed: u64) -> ObjectAppearance {
+        let mut r = Rng::new(rng::hash(&[seed, self.salt]));
+        // (hue deg, saturation scale, value scale) of the main body and of the secondary part.
+        let (main, secondary) = match kind {
+            ObjectKind::Target(ObjectClass::Couch) => {
+                ((r.range(0.0, 360.0), 1.0, 1.0), (r.range(0.0, 360.0), 0.8, 1.0))
+            }
+            ObjectKind::Target(ObjectClass::Bed) => ((30.0, 0.8, 0.6), (r.range(0.0, 360.0), 0.35, 1.25)),
+            ObjectKind::Target(ObjectClass::DiningTable) => ((28.0, 0.9, 0.7), (28.0, 0.9, 0.5)),
+            ObjectKind::Target(ObjectClass::Toilet) => ((200.0, 0.05, 1.3), (200.0, 0.05, 1.2)),
+            ObjectKind::Target(ObjectClass::Tv) => ((220.0, 0.1, 0.25), (230.0, 0.3, 0.15)),
+            ObjectKind::Target(ObjectClass::PottedPlant) => ((18.0, 1.1, 0.8), (110.0, 1.2, 0.7)),
+            ObjectKind::Distractor(DistractorKind::Chair) => {
+                ((32.0, 0.8, 0.7), (r.range(0.0, 360.0), 0.7, 1.0))
+            }
+            ObjectKind::Distractor(DistractorKind::Cabinet) => ((35.0, 0.5, 1.0), (35.0, 0.3, 1.2)),
+            ObjectKind::Distractor(DistractorKind::Shelf) => ((30.0, 0.7, 0.8), (30.0, 0.5, 0.9)),
+            ObjectKind::Distractor(DistractorKind::Lamp) => ((45.0, 0.2, 0.5), (50.0, 0.3, 1.3)),
+        };
+        ObjectAppearance {
+            main: self.material(&mut r, main),
+            secondary: self.material(&mut r, secondary),
+        }
+    }
+
+    /// Draws the building's materials; `seed` is the scene's appearance seed.
+    #[must_use]
+    pub fn structure(&self, seed: u64) -> StructureAppearance {
+        let mut r = Rng::new(rng::hash(&[seed, self.salt, 0x57]));
+        let wall_hue = r.range(0.0, 360.0) + self.hue_shift_deg;
+        let wall_rgb = hsv(
+            wall_hue,
+            r.range(0.03, 0.15),
+            r.range(self.wall_value[0], self.wall_value[1]),
+        );
+        let wall = Material {
+            rgb: wall_rgb,
+            accent_rgb: wall_rgb,
+            pattern: Pattern::Plain,
+            pattern_scale_m: 1.0,
+        };
+        let floor_base = hsv(
+            28.0 + self.hue_shift_deg * 0.3,
+            r.range(0.3, 0.6),
+            r.range(0.35, 0.6),
+        );
+        let floor_accent = hsv(
+            28.0 + self.hue_shift_deg * 0.3,
+            r.range(0.3, 0.6),
+            r.range(0.25, 0.5),
+        );
+        let floor = Material {
+            rgb: floor_base,
+            accent_rgb: floor_accent,
+            pattern: if r.chance(0.5) {
+                Pattern::Checker
+            } else {
+                Pattern::Speckle
+            },
+            pattern_scale_m: r.range(0.3, 0.6),
+        };
+        let c = hsv(0.0, 0.0, 0.95);
+        let ceiling = Material {
+            rgb: c,
+            accent_rgb: c,
+            pattern: Pattern::Plain,
+            pattern_scale_m: 1.0,
+        };
+        StructureAppearance { wall, floor, ceiling }
+    }
+
+    fn material(&self, r: &mut Rng, (hue, sat_scale, val_scale): (f64, f64, f64)) -> Material {
+        let h = hue + self.hue_shift_deg + r.range(-self.hue_spread_deg, self.hue_spread_deg);
+        let s = (r.range(self.saturation[0], self.saturation[1]) * sat_scale).clamp(0.0, 1.0);
+        let v = (r.range(self.value[0], self.value[1]) * val_scale).clamp(0.05, 1.0);
+        let rgb = hsv(h, s, v);
+        let accent = hsv(
+            h + r.range(-30.0, 30.0),
+            s * 0.8,
+            (v * r.range(0.55, 0.8)).clamp(0.0, 1.0),
+        );
+        let pattern = [
+            Pattern::Plain,
+            Pattern::Stripes,
+            Pattern::Checker,
+            Pattern::Speckle,
+        ][r.weighted(&self.pattern_weights)];
+        Material {
+            rgb,
+            accent_rgb: accent,
+            pattern,
+            pattern_scale_m: r.range(self.pattern_scale_m[0], self.pattern_scale_m[1]),
+        }
+    }
+}
+
+/// HSV (hue in degrees, s and v in 0..1) to 8-bit RGB.
+#[must_use]
+pub fn hsv(hue_deg: f64, s: f64, v: f64) -> [u8; 3] {
+    let h = hue_deg.rem_euclid(360.0) / 60.0;
+    let c = v * s;
+    let x = c * (1.0 - ((h % 2.0) - 1.0).abs());
+    let (r, g, b) = match h as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    let m = v - c;
+    [r, g, b].map(|ch| ((ch + m).clamp(0.0, 1.0) * 255.0).round() as u8)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn domains_change_colour_not_determinism() {
+        let kind = ObjectKind::Target(ObjectClass::Couch);
+        let a1 = AppearanceDomain::home().object(kind, 42);
+        let a2 = AppearanceDomain::home().object(kind, 42);
+        let b = AppearanceDomain::shifted().object(kind, 42);
+        assert_eq!(a1, a2);
+        assert_ne!(a1.main.rgb, b.main.rgb);
+    }
+
+    #[test]
+    fn hsv_primaries() {
+        assert_eq!(hsv(0.0, 1.0, 1.0), [255, 0, 0]);
+        assert_eq!(hsv(120.0, 1.0, 1.0), [0, 255, 0]);
+        assert_eq!(hsv(240.0, 1.0, 1.0), [0, 0, 255]);
+        assert_eq!(hsv(0.0, 0.0, 0.5), [128, 128, 128]);
+    }
+}

@@ -1,0 +1,395 @@
+//! The RGB-D renderer: an exact ray caster over the scene's vertical prisms.
+//!
+//! Because the camera is level and every solid is a vertical prism, all pixels of one image column
+//! share one horizontal ray. Each column is cast once in 2D against every footprint, giving a
+//! sorted list of spans `[t_in, t_out]` (t is the z-depth along the optical axis); each pixel then
+//! only intersects its height line `h(t) = h_cam - y t` with the spans' height ranges, stopping at
+//! the first wall. Floor and ceiling are planes. The cost is O(columns × solids + pixels × spans
+//! before the first wall) instead of O(pixels × solids).
+//!
+//! Besides colour and depth the renderer fills an instance-id buffer and, per object, the visible
+//! pixel count and the *amodal* pixel count (pixels the object would cover with nothing in front),
+//! which the detector needs for its visible fraction.
+
+use crate::appearance::{Material, StructureAppearance};
+use crate::camera::{CameraConfig, Intrinsics};
+use crate::geometry::{Footprint, Pose2};
+use crate::rng;
+use crate::scene::{PartRole, Scene};
+
+/// One rendered frame. Buffers are row-major, `width * height` pixels.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RgbdFrame {
+    /// Pinhole intrinsics of the image.
+    pub intrinsics: Option<Intrinsics>,
+    /// Colour, 3 bytes per pixel (r, g, b).
+    pub rgb8: Vec<u8>,
+    /// Depth in units of `depth_scale_m`; 0 = no reading.
+    pub depth_z16: Vec<u16>,
+    /// Metres per depth unit.
+    pub depth_scale_m: f64,
+    /// Ground-truth instance id per pixel; 0 = walls, floor, ceiling.
+    pub instance_id: Vec<u16>,
+}
+
+impl RgbdFrame {
+    /// Image width (px).
+    #[must_use]
+    pub fn width(&self) -> u32 {
+        self.intrinsics.map_or(0, |k| k.width)
+    }
+
+    /// Image height (px).
+    #[must_use]
+    pub fn height(&self) -> u32 {
+        self.intrinsics.map_or(0, |k| k.height)
+    }
+
+    /// Depth at pixel `(u, v)` in metres; `None` for missing readings or outside the image.
+    #[must_use]
+    pub fn depth_m(&self, u: u32, v: u32) -> Option<f64> {
+        let w = self.width();
+        if u >= w || v >= self.height() {
+            return None;
+        }
+        let d = *self.depth_z16.get((v * w + u) as usize)?;
+        (d > 0).then(|| f64::from(d) * self.depth_scale_m)
+    }
+}
+
+/// Per-object pixel counts of one frame, indexed by instance id (index 0 unused).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct InstancePixels {
+    /// Pixels where the object is the first surface hit.
+    pub visible_px: Vec<u32>,
+    /// Pixels the object would cover with nothing in front, inside the image (computed for
+    /// objects with at least one visible pixel, 0 for the others).
+    pub amodal_px: Vec<u32>,
+    /// Visible bounding box `[u0, v0, u1, v1]` (inclusive), for objects with visible pixels.
+    pub visible_box: Vec<[u32; 4]>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Solid {
+    footprint: Footprint,
+    z0: f64,
+    z1: f64,
+    /// 0 for walls, otherwise the object's instance id.
+    owner: u16,
+    material: Material,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct SpanHit {
+    t_in: f64,
+    t_out: f64,
+    z0: f64,
+    z1: f64,
+    nx: f64,
+    ny: f64,
+    solid: u32,
+    owner: u16,
+}
+
+/// Renders one scene; keeps the scene's solids and scratch buffers between frames.
+#[derive(Debug, Clone)]
+pub struct Renderer {
+    solids: Vec<Solid>,
+    structure: StructureAppearance,
+    wall_height_m: f64,
+    ambient: f32,
+    light_dir: [f64; 3],
+    n_objects: usize,
+    spans: Vec<SpanHit>,
+    column_start: Vec<usize>,
+    depth_m: Vec<f32>,
+    amodal_scratch: Vec<(u16, u32, u32)>,
+}
+
+/// Nearest depth the ray caster reports (m).
+const NEAR_M: f64 = 0.01;
+
+impl Renderer {
+    /// Prepares `scene` for rendering with lighting from its appearance domain.
+    #[must_use]
+    pub fn new(scene: &Scene, ambient: f64, light_dir: [f64; 3]) -> Self {
+        let mut solids: Vec<Solid> = scene
+            .walls
+            .iter()
+            .map(|w| Solid {
+                footprint: w.footprint,
+                z0: w.z0_m,
+                z1: w.z1_m,
+                owner: 0,
+                material: scene.structure.wall,
+            })
+            .collect();
+        for o in &scene.objects {
+            for p in &o.parts {
+                let material = match p.role {
+                    PartRole::Main => o.appearance.main,
+                    PartRole::Secondary => o.appearance.secondary,
+                };
+                solids.push(Solid {
+                    footprint: p.prism.footprint,
+                    z0: p.prism.z0_m,
+                    z1: p.prism.z1_m,
+                    owner: o.instance_id,
+                    material,
+                });
+            }
+        }
+        let n = (light_dir[0].powi(2) + light_dir[1].powi(2) + light_dir[2].powi(2))
+            .sqrt()
+            .max(1e-9);
+        Self {
+            solids,
+            structure: scene.structure,
+            wall_height_m: scene.wall_height_m,
+            ambient: ambient.clamp(0.0, 1.0) as f32,
+            light_dir: light_dir.map(|c| c / n),
+            n_objects: scene.objects.len(),
+            spans: Vec::new(),
+            column_start: Vec::new(),
+            depth_m: Vec::new(),
+            amodal_scratch: Vec::new(),
+        }
+    }
+
+    /// Renders the view of a camera on a robot at `world_from_base` into `frame` and `pixels`,
+    /// reusing their buffers. `frame_index` seeds the depth noise.
+    pub fn render(
+        &mut self,
+        camera: &CameraConfig,
+        world_from_base: &Pose2,
+        frame_index: u64,
+        frame: &mut RgbdFrame,
+        pixels: &mut InstancePixels,
+    ) {
+        let k = camera.intrinsics();
+        let (w, h) = (k.width as usize, k.height as usize);
+        frame.intrinsics = Some(k);
+        frame.depth_scale_m = camera.depth_scale_m;
+        frame.rgb8.resize(w * h * 3, 0);
+        frame.depth_z16.resize(w * h, 0);
+        frame.instance_id.resize(w * h, 0);
+        self.depth_m.resize(w * h, 0.0);
+        let n_ids = self.n_objects + 1;
+        pixels.visible_px.clear();
+        pixels.visible_px.resize(n_ids, 0);
+        pixels.amodal_px.clear();
+        pixels.amodal_px.resize(n_ids, 0);
+        pixels.visible_box.clear();
+        pixels.visible_box.resize(n_ids, [u32::MAX, u32::MAX, 0, 0]);
+
+        let (sin_yaw, cos_yaw) = world_from_base.yaw_rad.sin_cos();
+        let forward = [cos_yaw, sin_yaw];
+        let right = [sin_yaw, -cos_yaw];
+        let cam = world_from_base.transform([camera.forward_offset_m, 0.0]);
+        let hc = camera.height_m;
+        let ceiling = self.wall_height_m;
+        let inv_y: Vec<f64> = (0..h).map(|v| (v as f64 + 0.5 - k.cy) / k.fy).collect();
+
+        self.spans.clear();
+        self.column_start.clear();
+        for u in 0..w {
+            let x = (u as f64 + 0.5 - k.cx) / k.fx;
+            let dir = [forward[0] + x * right[0], forward[1] + x * right[1]];
+            let start = self.spans.len();
+            self.column_start.push(start);
+            for (i, s) in self.solids.iter().enumerate() {
+                if let Some(sp) = s.footprint.span(cam, dir)
+                    && sp.t_out > NEAR_M
+                {
+                    self.spans.push(SpanHit {
+                        t_in: sp.t_in,
+                        t_out: sp.t_out,
+                        z0: s.z0,
+                        z1: s.z1,
+                        nx: sp.normal_in[0],
+                        ny: sp.normal_in[1],
+                        solid: i as u32,
+                        owner: s.owner,
+                    });
+                }
+            }
+            let col = &mut self.spans[start..];
+            col.sort_unstable_by(|a, b| a.t_in.total_cmp(&b.t_in));
+            // Everything behind the first wall is hidden; walls span floor to ceiling.
+            let t_wall = col
+                .iter()
+                .filter(|s| s.owner == 0 && s.z0 <= 0.0 && s.z1 >= ceiling)
+                .map(|s| s.t_in.max(NEAR_M))
+                .fold(f64::INFINITY, f64::min);
+            let visible_end = col.iter().position(|s| s.t_in > t_wall).unwrap_or(col.len());
+            let col = &self.spans[start..start + visible_end];
+            let norm = (dir[0] * dir[0] + dir[1] * dir[1] + 1.0).sqrt();
+            for (v, &y) in inv_y.iter().enumerate() {
+                // Floor (y > 0) or ceiling (y < 0) first.
+                let (mut best, mut nz) = if y > 1e-12 {
+                    (hc / y, 1.0)
+                } else if y < -1e-12 {
+                    ((hc - ceiling) / y, -1.0)
+                } else {
+                    (f64::INFINITY, 0.0)
+                };
+                let mut hit: Option<usize> = None;
+                let mut normal = [0.0, 0.0, nz];
+                for (j, s) in col.iter().enumerate() {
+                    if s.t_in >= best {
+                        break;
+                    }
+                    let (zlo, zhi) = if y > 1e-12 {
+                        ((hc - s.z1) / y, (hc - s.z0) / y)
+                    } else if y < -1e-12 {
+                        ((hc - s.z0) / y, (hc - s.z1) / y)
+                    } else if s.z0 <= hc && hc <= s.z1 {
+                        (f64::NEG_INFINITY, f64::INFINITY)
+                    } else {
+                        continue;
+                    };
+                    let lo = s.t_in.max(zlo).max(NEAR_M);
+                    let hi = s.t_out.min(zhi);
+                    if lo <= hi && lo < best {
+                        best = lo;
+                        hit = Some(j);
+                        if lo == s.t_in {
+                            normal = [s.nx, s.ny, 0.0];
+                        } else {
+                            nz = if y > 0.0 { 1.0 } else { -1.0 };
+                            normal = [0.0, 0.0, nz];
+                        }
+                    }
+                }
+                let px = v * w + u;
+                let world = [cam[0] + best * dir[0], cam[1] + best * dir[1], hc - best * y];
+                let (material, owner) = match hit {
+                    Some(j) => {
+                        let s = &self.solids[col[j].solid as usize];
+                        (s.material, col[j].owner)
+                    }
+                    None if nz > 0.0 => (self.structure.floor, 0),
+                    None => (self.structure.ceiling, 0),
+                };
+                let albedo = material.albedo(world);
+                let lambert = (normal[0] * self.light_dir[0]
+                    + normal[1] * self.light_dir[1]
+                    + normal[2] * self.light_dir[2])
+                    .max(0.0);
+                let head = ((normal[0] * dir[0] + normal[1] * dir[1] - normal[2] * y) / norm).abs();
+                let shade =
+                    self.ambient + (1.0 - self.ambient) * (0.55 * lambert as f32 + 0.45 * head as f32);
+                for (out, a) in frame.rgb8[px * 3..px * 3 + 3].iter_mut().zip(albedo) {
+                    *out = (a * shade * 255.0).clamp(0.0, 255.0) as u8;
+                }
+                self.depth_m[px] = if best.is_finite() { best as f32 } else { 0.0 };
+                frame.instance_id[px] = owner;
+                if owner != 0 {
+                    let id = usize::from(owner);
+                    pixels.visible_px[id] += 1;
+                    let b = &mut pixels.visible_box[id];
+                    b[0] = b[0].min(u as u32);
+                    b[1] = b[1].min(v as u32);
+                    b[2] = b[2].max(u as u32);
+                    b[3] = b[3].max(v as u32);
+                }
+            }
+        }
+        self.amodal(&k, hc, pixels);
+        self.encode_depth(camera, frame_index, frame);
+    }
+
+    /// Counts, per visible object, the pixels it would cover with nothing in front.
+    fn amodal(&mut self, k: &Intrinsics, hc: f64, pixels: &mut InstancePixels) {
+        let h = k.height as i64;
+        for u in 0..self.column_start.len() {
+            let start = self.column_start[u];
+            let end = self.column_start.get(u + 1).copied().unwrap_or(self.spans.len());
+            self.amodal_scratch.clear();
+            for s in &self.spans[start..end] {
+                if s.owner == 0 || pixels.visible_px[usize::from(s.owner)] == 0 {
+                    continue;
+                }
+                let a = s.t_in.max(NEAR_M);
+                let b = s.t_out;
+                if b <= a {
+                    continue;
+                }
+                // Over t in [a, b] the rays through [z0, z1] have y in [min (hc-z1)/t, max (hc-z0)/t].
+                let y_lo = ((hc - s.z1) / a).min((hc - s.z1) / b);
+                let y_hi = ((hc - s.z0) / a).max((hc - s.z0) / b);
+                let v0 = ((y_lo * k.fy + k.cy - 0.5).ceil() as i64).max(0);
+                let v1 = ((y_hi * k.fy + k.cy - 0.5).floor() as i64).min(h - 1);
+                if v1 >= v0 {
+                    self.amodal_scratch.push((s.owner, v0 as u32, v1 as u32));
+                }
+            }
+            self.amodal_scratch.sort_unstable();
+            let mut i = 0;
+            while i < self.amodal_scratch.len() {
+                let (owner, mut lo, mut hi) = self.amodal_scratch[i];
+                let mut count = 0u32;
+                i += 1;
+                while i < self.amodal_scratch.len() && self.amodal_scratch[i].0 == owner {
+                    let (_, a, b) = self.amodal_scratch[i];
+                    if a > hi + 1 {
+                        count += hi - lo + 1;
+                        lo = a;
+                        hi = b;
+                    } else {
+                        hi = hi.max(b);
+                    }
+                    i += 1;
+                }
+                count += hi - lo + 1;
+                pixels.amodal_px[usize::from(owner)] += count;
+            }
+        }
+        // Visible pixels are always part of the amodal area; guard against rounding at span edges.
+        for (a, v) in pixels.amodal_px.iter_mut().zip(&pixels.visible_px) {
+            *a = (*a).max(*v);
+        }
+    }
+
+    /// True depth to z16, with the RealSense-like noise model when enabled.
+    fn encode_depth(&self, camera: &CameraConfig, frame_index: u64, frame: &mut RgbdFrame) {
+        let k = camera.intrinsics();
+        let (w, h) = (k.width as usize, k.height as usize);
+        let noise = &camera.noise;
+        let scale = 1.0 / camera.depth_scale_m;
+        let seed = rng::hash(&[noise.seed, frame_index, 0x6465_7074]);
+        for v in 0..h {
+            for u in 0..w {
+                let px = v * w + u;
+                let z = f64::from(self.depth_m[px]);
+                let mut z_out = z;
+                if noise.enabled && z > 0.0 {
+                    let hp = rng::hash(&[seed, px as u64]);
+                    let edge = {
+                        let near =
+                            |q: usize| (f64::from(self.depth_m[q]) - z).abs() > noise.edge_jump_ratio * z;
+                        (u > 0 && near(px - 1))
+                            || (u + 1 < w && near(px + 1))
+                            || (v > 0 && near(px - w))
+                            || (v + 1 < h && near(px + w))
+                    };
+                    let p_drop = if edge { noise.edge_dropout } else { noise.dropout };
+                    if rng::unit(hp) < p_drop {
+                        z_out = 0.0;
+                    } else {
+                        z_out = z + noise.sigma_per_m2
+                            * z
+                            * z
+                            * rng::normal_from(rng::mix64(hp), rng::mix64(hp ^ 0x5555));
+                    }
+                }
+                frame.depth_z16[px] = if z_out >= camera.min_depth_m.max(1e-6) && z_out <= camera.max_depth_m
+                {
+                    (z_out * scale).round().clamp(1.0, f64::from(u16::MAX)) as u16
+                } else {
+                    0
+                };
+            }
+        }
+    }
+}
