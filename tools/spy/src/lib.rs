@@ -1,1 +1,236 @@
-//! Placeholder; its owner fills it in this session.
+//! What `lookaround spy` shows: per-channel statistics and JSON renderings of decoded messages.
+//!
+//! For: people reading live traffic or a log in a terminal (the real `lcm-spy` is the graphical peer; it
+//! needs the Java classes of our types). Not for: transport — the caller feeds received messages in, so the
+//! same code serves `udpm://` and `file://` sources. Messages are recognised by their fingerprint, looked up
+//! in [`lcm_types::registry`], never by channel name.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use lcm_types::codec::TypeInfo;
+use serde_json::{Value, json};
+
+/// The type whose fingerprint starts `payload`, if it is one of ours.
+pub fn identify(payload: &[u8]) -> Option<&'static TypeInfo> {
+    let fingerprint = u64::from_be_bytes(*payload.first_chunk::<8>()?);
+    lcm_types::registry()
+        .iter()
+        .find(|t| t.fingerprint == fingerprint)
+}
+
+/// One received message as `lookaround spy --json` prints it: channel, receive time, size, type, and the
+/// decoded fields (or the reason it did not decode).
+pub fn message_json(channel: &str, recv_time_us: i64, payload: &[u8]) -> Value {
+    let mut out = json!({ "channel": channel, "recv_utime": recv_time_us, "size": payload.len() });
+    match identify(payload) {
+        None => {
+            out["type"] = Value::Null;
+            out["error"] = json!(match payload.first_chunk::<8>() {
+                Some(fp) => format!("unknown fingerprint {:#018x}", u64::from_be_bytes(*fp)),
+                None => "shorter than a fingerprint".to_owned(),
+            });
+        }
+        Some(info) => {
+            out["type"] = json!(info.name);
+            match (info.decode_json)(payload) {
+                Ok(fields) => out["msg"] = fields,
+                Err(e) => out["error"] = json!(e.to_string()),
+            }
+        }
+    }
+    out
+}
+
+/// Counters of one channel.
+#[derive(Debug, Clone, Default)]
+pub struct ChannelStats {
+    /// Type of the last message, if ours.
+    pub type_name: Option<&'static str>,
+    pub messages: u64,
+    pub bytes: u64,
+    /// Messages whose fingerprint is ours but whose body did not decode.
+    pub decode_errors: u64,
+    /// Messages with a fingerprint that is not one of our types.
+    pub unknown_type: u64,
+    /// Messages per second over the last interval between two [`Spy::tick`] calls.
+    pub rate_hz: f64,
+    pub last_recv_us: i64,
+    messages_at_tick: u64,
+}
+
+/// Per-channel statistics of everything seen. Bounded: at most [`Spy::MAX_CHANNELS`] channels are
+/// tracked; messages on further channels are only counted in [`Spy::untracked`].
+#[derive(Debug, Default)]
+pub struct Spy {
+    channels: BTreeMap<String, ChannelStats>,
+    /// Messages on channels beyond the tracking limit.
+    pub untracked: u64,
+    last_tick_us: Option<i64>,
+}
+
+impl Spy {
+    pub const MAX_CHANNELS: usize = 256;
+
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Counts one message, decoding it to check it.
+    pub fn observe(&mut self, channel: &str, recv_time_us: i64, payload: &[u8]) {
+        if !self.channels.contains_key(channel) && self.channels.len() >= Self::MAX_CHANNELS {
+            self.untracked += 1;
+            return;
+        }
+        let stats = self.channels.entry(channel.to_owned()).or_default();
+        stats.messages += 1;
+        stats.bytes += payload.len() as u64;
+        stats.last_recv_us = recv_time_us;
+        match identify(payload) {
+            None => stats.unknown_type += 1,
+            Some(info) => {
+                stats.type_name = Some(info.name);
+                if (info.decode_json)(payload).is_err() {
+                    stats.decode_errors += 1;
+                }
+            }
+        }
+    }
+
+    /// Updates the rates; call about once a second.
+    pub fn tick(&mut self, now_us: i64) {
+        let dt_s = self
+            .last_tick_us
+            .map(|t| (now_us - t) as f64 / 1e6)
+            .filter(|dt| *dt > 0.0);
+        for stats in self.channels.values_mut() {
+            if let Some(dt_s) = dt_s {
+                stats.rate_hz = (stats.messages - stats.messages_at_tick) as f64 / dt_s;
+            }
+            stats.messages_at_tick = stats.messages;
+        }
+        self.last_tick_us = Some(now_us);
+    }
+
+    pub fn channels(&self) -> impl Iterator<Item = (&str, &ChannelStats)> {
+        self.channels.iter().map(|(k, v)| (k.as_str(), v))
+    }
+
+    /// The table `lookaround spy` redraws: one row per channel.
+    pub fn table(&self) -> String {
+        let mut out = String::new();
+        let _ = writeln!(
+            out,
+            "{:<28} {:<30} {:>8} {:>8} {:>10} {:>7} {:>7}",
+            "CHANNEL", "TYPE", "MSGS", "HZ", "BYTES/MSG", "BADMSG", "UNKNOWN"
+        );
+        for (channel, s) in &self.channels {
+            let per_msg = s.bytes.checked_div(s.messages).unwrap_or(0);
+            let _ = writeln!(
+                out,
+                "{:<28} {:<30} {:>8} {:>8.1} {:>10} {:>7} {:>7}",
+                channel,
+                s.type_name.unwrap_or("?"),
+                s.messages,
+                s.rate_hz,
+                per_msg,
+                s.decode_errors,
+                s.unknown_type
+            );
+        }
+        if self.untracked > 0 {
+            let _ = writeln!(
+                out,
+                "({} messages on channels beyond the first {})",
+                self.untracked,
+                Self::MAX_CHANNELS
+            );
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)] // reason: tests fail loudly on purpose
+    use super::*;
+    use lcm_types::Message;
+    use lcm_types::examples;
+    use lcm_types::lookaround::Goal;
+
+    #[test]
+    fn a_goal_is_printed_with_every_scalar_field() {
+        let goal = Goal {
+            x_m: 1.5,
+            y_m: -2.0,
+            policy_name: "random".into(),
+            replan_count: 7,
+            ..Goal::default()
+        };
+        let line = message_json("LOOKAROUND_GOAL", 42, &goal.encode_to_vec());
+        assert_eq!(line["type"], "lookaround.goal_t");
+        assert_eq!(line["channel"], "LOOKAROUND_GOAL");
+        assert_eq!(line["recv_utime"], 42);
+        assert_eq!(line["msg"]["x_m"], 1.5);
+        assert_eq!(line["msg"]["policy_name"], "random");
+        assert_eq!(line["msg"]["replan_count"], 7);
+    }
+
+    #[test]
+    fn long_arrays_are_a_length_and_a_checksum() {
+        let frame = examples::rgbd_frame(64, 48, 3);
+        let line = message_json("LOOKAROUND_RGBD", 0, &frame.encode_to_vec());
+        assert_eq!(line["msg"]["width"], 64);
+        assert_eq!(line["msg"]["color_rgb8"]["len"], 64 * 48 * 3);
+        assert_eq!(line["msg"]["color_rgb8"]["crc32"].as_str().map(str::len), Some(8));
+    }
+
+    #[test]
+    fn foreign_and_broken_messages_say_why() {
+        let unknown = message_json("X", 0, &[1, 2, 3, 4, 5, 6, 7, 8, 9]);
+        assert!(unknown["type"].is_null());
+        assert!(unknown["error"].as_str().unwrap().contains("0x0102030405060708"));
+        let mut truncated = Goal::default().encode_to_vec();
+        truncated.truncate(12);
+        let broken = message_json("G", 0, &truncated);
+        assert_eq!(broken["type"], "lookaround.goal_t");
+        assert!(
+            broken["error"].as_str().unwrap().contains("truncated"),
+            "{broken}"
+        );
+        assert!(message_json("G", 0, &[1]).get("msg").is_none());
+    }
+
+    #[test]
+    fn the_table_counts_rates_and_errors_per_channel() {
+        let mut spy = Spy::new();
+        spy.tick(0);
+        let goal = Goal::default().encode_to_vec();
+        for _ in 0..10 {
+            spy.observe("LOOKAROUND_GOAL", 0, &goal);
+        }
+        spy.observe("LOOKAROUND_GOAL", 0, &goal[..10]);
+        spy.observe("OTHER", 0, b"not lcm at all");
+        spy.tick(2_000_000);
+        let stats: BTreeMap<_, _> = spy.channels().map(|(k, v)| (k.to_owned(), v.clone())).collect();
+        assert_eq!(stats["LOOKAROUND_GOAL"].messages, 11);
+        assert_eq!(stats["LOOKAROUND_GOAL"].decode_errors, 1);
+        assert!((stats["LOOKAROUND_GOAL"].rate_hz - 5.5).abs() < 1e-9);
+        assert_eq!(stats["OTHER"].unknown_type, 1);
+        let table = spy.table();
+        assert!(
+            table.contains("lookaround.goal_t") && table.contains("OTHER"),
+            "{table}"
+        );
+    }
+
+    #[test]
+    fn channels_beyond_the_limit_are_counted_not_tracked() {
+        let mut spy = Spy::new();
+        for i in 0..Spy::MAX_CHANNELS + 5 {
+            spy.observe(&format!("C{i}"), 0, b"x");
+        }
+        assert_eq!(spy.channels().count(), Spy::MAX_CHANNELS);
+        assert_eq!(spy.untracked, 5);
+    }
+}

@@ -1,0 +1,112 @@
+//! `lookaround spy`: the terminal peer of `lcm-spy`.
+
+use std::io::Write as _;
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use lookaround_lcm::{Lcm, RecvError};
+use lookaround_spy::Spy;
+
+/// Arguments of `lookaround spy`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// LCM URL to listen on: `udpm://...` (live) or `file:///path.lcmlog?speed=0` (a log). Empty means
+    /// `LCM_DEFAULT_URL`, then LCM's default.
+    #[arg(long, default_value = "", env = "LOOKAROUND_LCM_URL")]
+    url: String,
+    /// Only channels whose whole name matches this regular expression.
+    #[arg(long, default_value = ".*")]
+    channel: String,
+    /// Print one JSON object per decoded message instead of the table.
+    #[arg(long)]
+    json: bool,
+    /// Stop after this many messages.
+    #[arg(long)]
+    count: Option<u64>,
+    /// Stop after this many seconds.
+    #[arg(long)]
+    seconds: Option<f64>,
+}
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let lcm = Lcm::new(&args.url).with_context(|| format!("cannot open LCM URL {:?}", args.url))?;
+    let subscription = lcm
+        .subscribe(&args.channel)
+        .with_context(|| format!("bad --channel pattern {:?}", args.channel))?;
+    let label = if args.url.is_empty() {
+        "the default LCM URL".to_owned()
+    } else {
+        args.url.clone()
+    };
+    let started = Instant::now();
+    let deadline = args
+        .seconds
+        .map(|s| started + Duration::from_secs_f64(s.max(0.0)));
+    let mut spy = Spy::new();
+    let mut seen = 0u64;
+    let mut next_table = started + Duration::from_secs(1);
+    let mut out = std::io::stdout().lock();
+    loop {
+        let now = Instant::now();
+        if deadline.is_some_and(|d| now >= d) || args.count.is_some_and(|c| seen >= c) {
+            break;
+        }
+        let wait = deadline
+            .map_or(Duration::from_millis(200), |d| d.saturating_duration_since(now))
+            .min(Duration::from_millis(200));
+        match subscription.recv_timeout(wait) {
+            Ok(message) => {
+                seen += 1;
+                if args.json {
+                    let line = lookaround_spy::message_json(
+                        &message.channel,
+                        message.recv_time_us,
+                        &message.payload,
+                    );
+                    writeln!(out, "{line}")?;
+                } else {
+                    spy.observe(&message.channel, message.recv_time_us, &message.payload);
+                }
+            }
+            Err(RecvError::Timeout) => {}
+            Err(RecvError::Ended) => break,
+        }
+        if !args.json && Instant::now() >= next_table {
+            next_table += Duration::from_secs(1);
+            spy.tick(lookaround_lcm_now_us());
+            print_table(&mut out, &spy, &lcm, &label, started)?;
+        }
+    }
+    if !args.json {
+        spy.tick(lookaround_lcm_now_us());
+        print_table(&mut out, &spy, &lcm, &label, started)?;
+    }
+    Ok(())
+}
+
+fn lookaround_lcm_now_us() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_micros()).unwrap_or(i64::MAX))
+}
+
+fn print_table(
+    out: &mut impl std::io::Write,
+    spy: &Spy,
+    lcm: &Lcm,
+    url: &str,
+    started: Instant,
+) -> std::io::Result<()> {
+    let stats = lcm.stats();
+    writeln!(out, "\n-- {:.0} s on {url} --", started.elapsed().as_secs_f64())?;
+    write!(out, "{}", spy.table())?;
+    writeln!(
+        out,
+        "transport: {} datagrams, {} dropped ({:?}), {} queue drops, receive buffer {:?}",
+        stats.datagrams_received,
+        stats.drops.total(),
+        stats.drops,
+        stats.queue_drops,
+        stats.recv_buffer
+    )
+}
