@@ -56,12 +56,12 @@ fn fingerprints_equal_lcm_gen() {
         assert!(info.lcm_source.contains(info.name.rsplit('.').next().unwrap()));
         assert!(info.lcm_file.starts_with("lcm_types/lcm/"), "{}", info.lcm_file);
     }
-    let fixtures: Vec<String> = common::fixtures::FIXTURE_REGISTRY
+    let fixtures: Vec<String> = common::fixture_types::FIXTURE_REGISTRY
         .iter()
         .map(|t| t.name.to_owned())
         .collect();
     let reference = tools.python_hashes(py.path(), &fixtures).unwrap();
-    for info in common::fixtures::FIXTURE_REGISTRY {
+    for info in common::fixture_types::FIXTURE_REGISTRY {
         assert_eq!(
             Some(info.fingerprint),
             reference.get(info.name).map(|h| h.1),

@@ -2,7 +2,7 @@
 
 #![allow(dead_code, reason = "each test binary uses a different part")]
 
-pub mod fixtures;
+pub mod fixture_types;
 
 use std::path::{Path, PathBuf};
 
@@ -11,8 +11,8 @@ use lcm_types::examples;
 use lcm_types::lookaround::*;
 use lcm_types::{DecodeError, Message};
 
-use self::fixtures::fixtures as fx;
-use self::fixtures::fixtures_other as fx_other;
+use self::fixture_types::fixtures as fx;
+use self::fixture_types::fixtures_other as fx_other;
 
 pub fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -301,7 +301,7 @@ pub fn fixture_cases() -> Vec<Case> {
         case(&pong),
         case(&fx::Ping::default()),
         case(&fx::Empty::default()),
-        case(&fixtures::Loose {
+        case(&fixture_types::Loose {
             x: 1,
             y: -1,
             values: [[1.0, 2.0], [3.0, 4.0]],

@@ -46,6 +46,14 @@ const RUST_KEYWORDS: &[&str] = &[
 ];
 const RUST_RESERVED: &[&str] = &["self", "Self", "super", "crate", "_"];
 
+/// `expr`, the value of integer member `member` of `s`, as an `i64` expression.
+fn widen(s: &Struct, member: &str, expr: &str) -> String {
+    match s.member(member).map(|m| &m.ty) {
+        Some(MemberType::Primitive(Primitive::Int64)) => expr.to_owned(),
+        _ => format!("i64::from({expr})"),
+    }
+}
+
 /// `foo_bar_t` → `FooBar`.
 pub fn rust_type_name(lcm_name: &str) -> String {
     let base = lcm_name
@@ -223,7 +231,6 @@ impl Emitter<'_> {
         if !package.is_empty() {
             self.line(0, &format!("/// LCM package `{package}`."));
             self.line(0, &format!("pub mod {} {{", rust_module_name(package)));
-            self.line(1, "#![allow(non_upper_case_globals, non_snake_case)]");
             self.line(
                 1,
                 &format!("use {codec}::{{DecodeError, EncodeError, Field, Message, Reader}};"),
@@ -285,6 +292,10 @@ impl Emitter<'_> {
             ind,
             &format!("/// LCM type `{}`, fingerprint `{fp:#018x}`.", s.name),
         );
+        self.line(
+            ind,
+            "#[allow(non_snake_case, reason = \"member names as written in the .lcm file\")]",
+        );
         self.line(ind, "#[derive(Debug, Clone, PartialEq)]");
         self.line(ind, &format!("pub struct {name} {{"));
         for m in &s.members {
@@ -296,6 +307,7 @@ impl Emitter<'_> {
         self.line(ind, "");
 
         // Consts and effective lengths.
+        self.line(ind, "#[allow(non_upper_case_globals, clippy::approx_constant, reason = \"names and values as written in the .lcm file\")]");
         self.line(ind, &format!("impl {name} {{"));
         for c in &s.consts {
             self.doc(ind + 1, c.doc.as_deref());
@@ -335,6 +347,10 @@ impl Emitter<'_> {
         self.line(ind, "");
 
         // Default.
+        self.line(
+            ind,
+            "#[allow(clippy::derivable_impls, reason = \"generated for every type alike\")]",
+        );
         self.line(ind, &format!("impl Default for {name} {{"));
         self.line(ind + 1, "fn default() -> Self {");
         self.line(ind + 2, "Self {");
@@ -464,7 +480,7 @@ impl Emitter<'_> {
                 .iter()
                 .map(|d| match d {
                     Dim::Const { size, .. } => format!("{size}_i64"),
-                    Dim::Var { member } => format!("i64::from(m_{member})"),
+                    Dim::Var { member } => widen(s, member, &format!("m_{member}")),
                 })
                 .collect();
             self.line(
@@ -489,18 +505,18 @@ impl Emitter<'_> {
         // lengths check
         self.line(ind + 1, "fn check_lengths(&self) -> Result<(), EncodeError> {");
         for (l, _) in lengths {
-            let f = field_ident(&l.name);
+            let declared = widen(s, &l.name, &format!("self.{}", field_ident(&l.name)));
             self.line(
                 ind + 2,
                 &format!(
-                    "if i64::try_from(self.len_{}()).ok() != Some(i64::from(self.{f})) {{",
+                    "if i64::try_from(self.len_{}()).ok() != Some({declared}) {{",
                     l.name
                 ),
             );
             self.line(
                 ind + 3,
                 &format!(
-                    "return Err(EncodeError::Length {{ type_name: {:?}, field: {:?}, declared: i64::from(self.{f}), held: self.len_{}() }});",
+                    "return Err(EncodeError::Length {{ type_name: {:?}, field: {:?}, declared: {declared}, held: self.len_{}() }});",
                     s.name.to_string(),
                     l.name,
                     l.name
