@@ -38,7 +38,7 @@ def lcm_py_types(tmp_path_factory, lcm_gen):
     out = tmp_path_factory.mktemp("lcmgen_py")
     subprocess.run([lcm_gen, "--python", "--ppath", str(out), *map(str, LCM_FILES)], check=True)
     sys.path.insert(0, str(out))
-    import lookaround  # noqa: PLC0415 - generated just above
+    import lookaround  # generated just above, hence imported here
 
     return lookaround
 
@@ -48,7 +48,9 @@ def lookaround_bin() -> Path:
     """Our binary, as `cargo test --workspace --all-targets` (run first by tools/test.sh) leaves it."""
     path = Path(os.environ.get("LOOKAROUND_BIN", ROOT / "target" / "debug" / "lookaround"))
     if not path.exists():
-        pytest.fail(f"{path} missing: run `cargo build -p lookaround` (tools/test.sh does) or set LOOKAROUND_BIN")
+        pytest.fail(
+            f"{path} missing: run `cargo build -p lookaround` (tools/test.sh does) or set LOOKAROUND_BIN"
+        )
     return path
 
 

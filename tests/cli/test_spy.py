@@ -53,15 +53,33 @@ def _frame(t, width=640, height=480):
 def test_spy_json_decodes_python_published_messages(lookaround_bin, lcm_py_types, udpm_url):
     t = lcm_py_types
     proc = subprocess.Popen(
-        [str(lookaround_bin), "spy", "--json", "--count", "12", "--seconds", "20", "--url", udpm_url,
-         "--channel", "SPYTEST_.*"],
+        [
+            str(lookaround_bin),
+            "spy",
+            "--json",
+            "--count",
+            "12",
+            "--seconds",
+            "20",
+            "--url",
+            udpm_url,
+            "--channel",
+            "SPYTEST_.*",
+        ],
         stdout=subprocess.PIPE,
         text=True,
     )
     time.sleep(0.3)
     goal, frame = _goal(t), _frame(t)
-    _publish_until_exit(proc, udpm_url, [("SPYTEST_GOAL", goal.encode()), ("SPYTEST_RGBD", frame.encode()),
-                                         ("IGNORED_CHANNEL", goal.encode())])
+    _publish_until_exit(
+        proc,
+        udpm_url,
+        [
+            ("SPYTEST_GOAL", goal.encode()),
+            ("SPYTEST_RGBD", frame.encode()),
+            ("IGNORED_CHANNEL", goal.encode()),
+        ],
+    )
     out, _ = proc.communicate(timeout=10)
     assert proc.returncode == 0
     lines = [json.loads(line) for line in out.splitlines()]
@@ -86,8 +104,9 @@ def test_spy_table_names_channels_types_and_rates(lookaround_bin, lcm_py_types, 
         text=True,
     )
     time.sleep(0.3)
-    rounds = _publish_until_exit(proc, udpm_url, [("TABLE_GOAL", _goal(lcm_py_types).encode()),
-                                                  ("TABLE_JUNK", b"\x00" * 4)])
+    rounds = _publish_until_exit(
+        proc, udpm_url, [("TABLE_GOAL", _goal(lcm_py_types).encode()), ("TABLE_JUNK", b"\x00" * 4)]
+    )
     out, _ = proc.communicate(timeout=10)
     assert proc.returncode == 0 and rounds > 5
     last_table = out.split("\n-- ")[-1]
