@@ -112,6 +112,32 @@ impl Footprint {
         }
     }
 
+    /// Signed distance from point `p` to the footprint's boundary: negative inside.
+    #[must_use]
+    pub fn signed_distance(&self, p: [f64; 2]) -> f64 {
+        let outside = self.distance(p);
+        if outside > 0.0 {
+            return outside;
+        }
+        match *self {
+            Self::Rect {
+                cx_m,
+                cy_m,
+                hx_m,
+                hy_m,
+                yaw_rad,
+            } => {
+                let (s, c) = yaw_rad.sin_cos();
+                let dx = p[0] - cx_m;
+                let dy = p[1] - cy_m;
+                let lx = c * dx + s * dy;
+                let ly = -s * dx + c * dy;
+                -(hx_m - lx.abs()).min(hy_m - ly.abs())
+            }
+            Self::Disk { cx_m, cy_m, radius_m } => (p[0] - cx_m).hypot(p[1] - cy_m) - radius_m,
+        }
+    }
+
     /// Whether point `p` is inside (or on) the footprint.
     #[must_use]
     pub fn contains(&self, p: [f64; 2]) -> bool {

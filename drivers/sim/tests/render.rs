@@ -1,0 +1,319 @@
+//! Rendering matches the geometry: known depths, back-projection onto the surfaces, amodal counts,
+//! the depth noise model and appearance domains.
+
+#![allow(clippy::unwrap_used, reason = "tests fail loudly on set-up errors")]
+
+use lookaround_sim::appearance::AppearanceDomain;
+use lookaround_sim::geometry::{Footprint, Prism};
+use lookaround_sim::scene::{Object, Part, PartRole, Room, RoomKind};
+use lookaround_sim::{
+    CameraConfig, CameraPreset, InstancePixels, ObjectClass, ObjectKind, Pose2, Renderer, RgbdFrame, Scene,
+    SceneConfig, Sim, SimConfig,
+};
+use nalgebra::Point3;
+
+const T: f64 = 0.1;
+
+fn wall(cx: f64, cy: f64, hx: f64, hy: f64) -> Prism {
+    Prism {
+        footprint: Footprint::Rect {
+            cx_m: cx,
+            cy_m: cy,
+            hx_m: hx,
+            hy_m: hy,
+            yaw_rad: 0.0,
+        },
+        z0_m: 0.0,
+        z1_m: 2.5,
+    }
+}
+
+/// One 6 m × 4 m room with a 1 m cube-ish box at (4, 1).
+fn box_room() -> Scene {
+    let domain = AppearanceDomain::home();
+    let block = Prism {
+        footprint: Footprint::Rect {
+            cx_m: 4.0,
+            cy_m: 1.0,
+            hx_m: 0.5,
+            hy_m: 0.5,
+            yaw_rad: 0.0,
+        },
+        z0_m: 0.0,
+        z1_m: 1.0,
+    };
+    let kind = ObjectKind::Target(ObjectClass::DiningTable);
+    Scene {
+        seed: 0,
+        bounds_m: [0.0, 0.0, 6.0, 4.0],
+        wall_height_m: 2.5,
+        wall_thickness_m: T,
+        rooms: vec![Room {
+            kind: RoomKind::LivingRoom,
+            rect_m: [0.0, 0.0, 6.0, 4.0],
+        }],
+        doors: vec![],
+        walls: vec![
+            wall(3.0, 0.0, 3.05, T / 2.0),
+            wall(3.0, 4.0, 3.05, T / 2.0),
+            wall(0.0, 2.0, T / 2.0, 2.05),
+            wall(6.0, 2.0, T / 2.0, 2.05),
+        ],
+        objects: vec![Object {
+            instance_id: 1,
+            kind,
+            room: 0,
+            pose: Pose2::new(4.0, 1.0, 0.0),
+            size_m: [1.0, 1.0, 1.0],
+            parts: vec![Part {
+                prism: block,
+                role: PartRole::Main,
+            }],
+            appearance: domain.object(kind, 1),
+        }],
+        start: Pose2::new(1.0, 2.0, 0.0),
+        structure: domain.structure(0),
+        appearance_domain: domain.name.clone(),
+    }
+}
+
+fn render(scene: &Scene, camera: &CameraConfig, pose: Pose2) -> (RgbdFrame, InstancePixels) {
+    let d = AppearanceDomain::home();
+    let mut r = Renderer::new(scene, d.ambient, d.light_dir);
+    let mut frame = RgbdFrame::default();
+    let mut px = InstancePixels::default();
+    r.render(camera, &pose, 0, &mut frame, &mut px);
+    (frame, px)
+}
+
+#[test]
+fn depth_of_a_known_wall_and_floor() {
+    let scene = box_room();
+    let cam = CameraConfig::preset(CameraPreset::Habitat, 64, 48);
+    // Facing +x from (1, 3): the wall face at x = 6 - T/2 is 4.95 m ahead, the box is off to the right.
+    let (frame, _) = render(&scene, &cam, Pose2::new(1.0, 3.0, 0.0));
+    let k = frame.intrinsics.unwrap();
+    let expected = 6.0 - T / 2.0 - 1.0;
+    // A fronto-parallel wall has the same z-depth everywhere it is seen.
+    for (u, v) in [(32, 24), (28, 20), (36, 30), (32, 18)] {
+        let d = frame.depth_m(u, v).unwrap();
+        assert!(
+            (d - expected).abs() <= 0.001,
+            "pixel ({u},{v}): {d} vs {expected}"
+        );
+        assert_eq!(frame.instance_id[(v * k.width + u) as usize], 0);
+    }
+    // Bottom row sees the floor: z-depth = camera height / ray slope.
+    let v = k.height - 1;
+    let y = (f64::from(v) + 0.5 - k.cy) / k.fy;
+    let d = frame.depth_m(32, v).unwrap();
+    assert!(
+        (d - cam.height_m / y).abs() <= 0.001,
+        "floor {d} vs {}",
+        cam.height_m / y
+    );
+    // Looking straight at the box from (1, 1): its face is at x = 3.5, 2.5 m ahead.
+    let (frame, px) = render(&scene, &cam, Pose2::new(1.0, 1.0, 0.0));
+    assert!((frame.depth_m(32, 24).unwrap() - 2.5).abs() <= 0.001);
+    assert_eq!(frame.instance_id[(24 * 64 + 32) as usize], 1);
+    assert!(px.visible_px[1] > 0);
+    assert_eq!(px.amodal_px[1], px.visible_px[1], "nothing occludes the box");
+}
+
+/// Distance from a world point to the surface of a prism (the absolute signed distance).
+fn surface_distance(p: &Point3<f64>, prism: &Prism) -> f64 {
+    let dx = prism.footprint.signed_distance([p.x, p.y]);
+    let dz = (prism.z0_m - p.z).max(p.z - prism.z1_m);
+    if dx <= 0.0 && dz <= 0.0 {
+        (-dx).min(-dz)
+    } else {
+        dx.max(0.0).hypot(dz.max(0.0))
+    }
+}
+
+#[test]
+fn back_projected_pixels_land_on_the_surface_they_show() {
+    let config = SimConfig {
+        scene_seed: 5,
+        camera: CameraConfig::preset(CameraPreset::D455, 160, 120),
+        ..SimConfig::default()
+    };
+    let mut config = config;
+    config.camera.noise.enabled = false;
+    let mut sim = Sim::new(config).unwrap();
+    let mut checked = 0;
+    for turn in 0..6 {
+        for _ in 0..6 {
+            sim.step(lookaround_sim::Action::TurnLeft);
+        }
+        let obs = sim.observe();
+        let k = obs.frame.intrinsics.unwrap();
+        let world_from_camera = obs.world_from_base * obs.base_from_camera;
+        for v in (0..k.height).step_by(7) {
+            for u in (0..k.width).step_by(5) {
+                let Some(depth_m) = obs.frame.depth_m(u, v) else {
+                    continue;
+                };
+                let p = world_from_camera * k.back_project(u, v, depth_m);
+                let id = obs.frame.instance_id[(v * k.width + u) as usize];
+                let scene = sim.scene();
+                // 1 mm depth quantisation moves the point by at most ~1 mm / cos(angle).
+                let tol = 0.004;
+                let dist = if id == 0 {
+                    let walls = scene
+                        .walls
+                        .iter()
+                        .map(|w| surface_distance(&p, w))
+                        .fold(f64::INFINITY, f64::min);
+                    walls.min(p.z.abs()).min((p.z - scene.wall_height_m).abs())
+                } else {
+                    let o = scene.object(id).unwrap();
+                    o.parts
+                        .iter()
+                        .map(|q| surface_distance(&p, &q.prism))
+                        .fold(f64::INFINITY, f64::min)
+                };
+                assert!(
+                    dist < tol,
+                    "turn {turn} pixel ({u},{v}) id {id}: {dist} m off the surface at {p:?}"
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 1000, "{checked} pixels checked");
+}
+
+#[test]
+fn occluded_objects_have_more_amodal_than_visible_pixels() {
+    let mut scene = box_room();
+    // A thin screen in front of the box hides its lower half.
+    let screen = Prism {
+        footprint: Footprint::Rect {
+            cx_m: 2.5,
+            cy_m: 1.0,
+            hx_m: 0.05,
+            hy_m: 0.8,
+            yaw_rad: 0.0,
+        },
+        z0_m: 0.0,
+        z1_m: 0.6,
+    };
+    let kind = ObjectKind::Target(ObjectClass::Couch);
+    scene.objects.push(Object {
+        instance_id: 2,
+        kind,
+        room: 0,
+        pose: Pose2::new(2.5, 1.0, 0.0),
+        size_m: [0.1, 1.6, 0.6],
+        parts: vec![Part {
+            prism: screen,
+            role: PartRole::Main,
+        }],
+        appearance: AppearanceDomain::home().object(kind, 2),
+    });
+    let cam = CameraConfig::preset(CameraPreset::Habitat, 128, 96);
+    let (_, px) = render(&scene, &cam, Pose2::new(1.0, 1.0, 0.0));
+    assert!(px.visible_px[1] > 0 && px.visible_px[2] > 0);
+    let share = f64::from(px.visible_px[1]) / f64::from(px.amodal_px[1]);
+    assert!(share > 0.2 && share < 0.8, "visible share of the box {share}");
+    assert_eq!(px.amodal_px[2], px.visible_px[2]);
+}
+
+#[test]
+fn depth_noise_grows_with_distance_and_drops_edges() {
+    let scene = Scene::generate(9, &SceneConfig::default()).unwrap();
+    let clean_cam = CameraConfig::preset(CameraPreset::Habitat, 160, 120);
+    let mut noisy_cam = clean_cam.clone();
+    noisy_cam.noise.enabled = true;
+    // Of eight headings from the start, the one that sees farthest.
+    let far_px = |pose: Pose2| {
+        let (f, _) = render(&scene, &clean_cam, pose);
+        f.depth_z16
+            .iter()
+            .filter(|d| f64::from(**d) * f.depth_scale_m > 3.0)
+            .count()
+    };
+    let pose = (0..8)
+        .map(|k| {
+            Pose2::new(
+                scene.start.x_m,
+                scene.start.y_m,
+                f64::from(k) * std::f64::consts::FRAC_PI_4,
+            )
+        })
+        .max_by_key(|p| far_px(*p))
+        .unwrap();
+    let (clean, _) = render(&scene, &clean_cam, pose);
+    let (noisy, _) = render(&scene, &noisy_cam, pose);
+    let (mut near_err, mut near_n, mut far_err, mut far_n) = (0.0, 0, 0.0, 0);
+    let (mut edge_drop, mut edge_n, mut flat_drop, mut flat_n) = (0, 0, 0, 0);
+    let w = 160usize;
+    for i in 0..clean.depth_z16.len() {
+        let z = f64::from(clean.depth_z16[i]) * clean.depth_scale_m;
+        if z == 0.0 {
+            continue;
+        }
+        let (u, v) = (i % w, i / w);
+        let is_edge = [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)].iter().any(|(du, dv)| {
+            let (nu, nv) = (u as i64 + du, v as i64 + dv);
+            if nu < 0 || nv < 0 || nu >= 160 || nv >= 120 {
+                return false;
+            }
+            let zn = f64::from(clean.depth_z16[nv as usize * w + nu as usize]) * clean.depth_scale_m;
+            (zn - z).abs() > 0.06 * z
+        });
+        let dropped = noisy.depth_z16[i] == 0;
+        if is_edge {
+            edge_n += 1;
+            edge_drop += usize::from(dropped);
+        } else {
+            flat_n += 1;
+            flat_drop += usize::from(dropped);
+        }
+        if dropped {
+            continue;
+        }
+        let e = (f64::from(noisy.depth_z16[i]) * noisy.depth_scale_m - z).abs();
+        if z < 1.5 {
+            near_err += e;
+            near_n += 1;
+        } else if z > 3.0 {
+            far_err += e;
+            far_n += 1;
+        }
+    }
+    assert!(
+        near_n > 50 && far_n > 50 && edge_n > 20,
+        "{near_n} near, {far_n} far, {edge_n} edge pixels"
+    );
+    let (near, far) = (near_err / f64::from(near_n), far_err / f64::from(far_n));
+    assert!(far > 3.0 * near, "mean error near {near} m, far {far} m");
+    let edge_rate = edge_drop as f64 / edge_n as f64;
+    let flat_rate = flat_drop as f64 / flat_n as f64;
+    assert!(
+        edge_rate > 0.3 && flat_rate < 0.02,
+        "dropout at edges {edge_rate}, elsewhere {flat_rate}"
+    );
+}
+
+#[test]
+fn appearance_domains_shift_colour_but_not_geometry() {
+    let cfg = SceneConfig::default();
+    let a = Scene::generate(11, &cfg).unwrap();
+    let mut b = a.clone();
+    b.restyle(&AppearanceDomain::shifted());
+    let cam = CameraConfig::preset(CameraPreset::Habitat, 80, 60);
+    let (fa, _) = render(&a, &cam, a.start);
+    let (fb, _) = render(&b, &cam, b.start);
+    assert_eq!(fa.depth_z16, fb.depth_z16);
+    assert_eq!(fa.instance_id, fb.instance_id);
+    let diff: f64 = fa
+        .rgb8
+        .iter()
+        .zip(&fb.rgb8)
+        .map(|(x, y)| (f64::from(*x) - f64::from(*y)).abs())
+        .sum::<f64>()
+        / fa.rgb8.len() as f64;
+    assert!(diff > 10.0, "mean colour difference {diff}");
+}
