@@ -156,3 +156,59 @@ impl Lifter {
         self.r0 * ((u - self.k.cx) / self.k.fx) + self.r1 * ((v - self.k.cy) / self.k.fy) + self.r2
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
+
+    use proptest::prelude::*;
+
+    use super::*;
+
+    /// Direct definition: a pixel survives if every image pixel of its window is set (outside the box = unset,
+    /// outside the image = set).
+    fn reference(mask: &MaskView<'_>, iw: u32, ih: u32, size: u32) -> Vec<u8> {
+        let r = i64::from(size / 2);
+        let mut out = vec![0u8; mask.data.len()];
+        for row in 0..mask.height as i64 {
+            for col in 0..mask.width as i64 {
+                let (x, y) = (i64::from(mask.x0) + col, i64::from(mask.y0) + row);
+                let mut all = true;
+                for yy in y - r..=y + r {
+                    for xx in x - r..=x + r {
+                        if xx < 0 || yy < 0 || xx >= i64::from(iw) || yy >= i64::from(ih) {
+                            continue;
+                        }
+                        let (bx, by) = (xx - i64::from(mask.x0), yy - i64::from(mask.y0));
+                        let set = bx >= 0
+                            && by >= 0
+                            && bx < i64::from(mask.width)
+                            && by < i64::from(mask.height)
+                            && mask.data[(by * i64::from(mask.width) + bx) as usize] != 0;
+                        all &= set;
+                    }
+                }
+                out[(row * i64::from(mask.width) + col) as usize] = u8::from(all);
+            }
+        }
+        out
+    }
+
+    proptest! {
+        #[test]
+        fn erosion_equals_the_definition(
+            (iw, ih, x0, y0, w, h) in (4u32..24, 4u32..24).prop_flat_map(|(iw, ih)| (Just(iw), Just(ih), 0..iw, 0..ih))
+                .prop_flat_map(|(iw, ih, x0, y0)| (Just(iw), Just(ih), Just(x0), Just(y0), 1..=iw - x0, 1..=ih - y0)),
+            size in prop::sample::select(vec![0u32, 1, 3, 5, 7]),
+            seed in any::<u64>(),
+        ) {
+            let mut s = seed | 1;
+            let data: Vec<u8> = (0..w * h).map(|_| { s ^= s << 13; s ^= s >> 7; s ^= s << 17; u8::from(s % 5 != 0) }).collect();
+            let mask = MaskView { x0, y0, width: w, height: h, data: &data };
+            let (mut out, mut hp, mut counts) = (Vec::new(), Vec::new(), Vec::new());
+            erode(&mask, iw, ih, size, &mut out, &mut hp, &mut counts);
+            let expected = if size <= 1 { data.iter().map(|v| u8::from(*v != 0)).collect() } else { reference(&mask, iw, ih, size) };
+            prop_assert_eq!(out, expected);
+        }
+    }
+}
