@@ -3,6 +3,7 @@
 #![allow(dead_code, reason = "each test binary uses a different part")]
 
 pub mod fixture_types;
+pub mod reference_encoder;
 
 use std::path::{Path, PathBuf};
 
@@ -18,6 +19,44 @@ pub fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
+/// The parsed `.lcm` files of `dir` (relative to the workspace root).
+pub fn schema(dir: &str) -> lcmgen::Schema {
+    let dir = workspace_root().join(dir);
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "lcm"))
+        .collect();
+    files.sort();
+    let refs: Vec<&Path> = files.iter().map(PathBuf::as_path).collect();
+    let sources = lcmgen::read_files(&refs, |p| p.display().to_string()).unwrap_or_else(|e| panic!("{e}"));
+    lcmgen::load(sources).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Every type of `schema` with its fingerprint and a decode + re-encode function, from the example cases
+/// (which cover every type).
+/// Decodes bytes as one type and encodes the result again.
+pub type Reencode = fn(&[u8]) -> Result<Vec<u8>, DecodeError>;
+
+pub fn types_with_codecs(
+    schema: &lcmgen::Schema,
+    cases: &[Case],
+) -> Vec<(lcmgen::model::TypeName, u64, Reencode)> {
+    schema
+        .structs
+        .iter()
+        .map(|s| {
+            let name = s.name.to_string();
+            let fp = lcmgen::fingerprint::fingerprint(schema, &s.name).unwrap_or_else(|| panic!("{name}"));
+            let case = cases
+                .iter()
+                .find(|c| c.type_name == name)
+                .unwrap_or_else(|| panic!("no example of {name}"));
+            (s.name.clone(), fp, case.reencode)
+        })
+        .collect()
+}
+
 /// One encoded example.
 pub struct Case {
     pub type_name: &'static str,
@@ -26,7 +65,7 @@ pub struct Case {
     /// big frame, checked by decode and re-encode only.
     pub json: Option<serde_json::Value>,
     /// Decodes bytes as this case's type and encodes the result again.
-    pub reencode: fn(&[u8]) -> Result<Vec<u8>, DecodeError>,
+    pub reencode: Reencode,
 }
 
 fn reencode<T: Message>(bytes: &[u8]) -> Result<Vec<u8>, DecodeError> {
@@ -290,6 +329,8 @@ pub fn fixture_cases() -> Vec<Case> {
         root: tree.clone(),
     };
     vec![
+        case(&point(0.5)),
+        case(&inner(2)),
         case(&prims),
         case(&fx::Primitives::default()),
         case(&fx::Consts { value: fx::Consts::C }),
