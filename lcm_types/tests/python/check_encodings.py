@@ -41,7 +41,7 @@ def convert(type_name, dims, value):
 
 def build(cls, value):
     msg = cls()
-    for name, type_name, dims in zip(cls.__slots__, cls.__typenames__, cls.__dimensions__):
+    for name, type_name, dims in zip(cls.__slots__, cls.__typenames__, cls.__dimensions__, strict=True):
         setattr(msg, name, convert(type_name, list(dims or []), value[name]))
     return msg
 
