@@ -212,8 +212,9 @@ pub struct SceneConfig {
     pub extra_door_probability: f64,
     /// Expected number of distractors per 10 m² of room floor.
     pub distractors_per_10m2: f64,
-    /// Robot radius used to keep every room reachable (m).
-    pub robot_radius_m: f64,
+    /// Every room stays reachable from the start for a disk of this radius (m): the robot's
+    /// radius plus the worst deviation of the path follower (0.18 + 0.19).
+    pub passage_clearance_m: f64,
     /// Resolution of the occupancy grid used for reachability (m per cell).
     pub grid_resolution_m: f64,
     /// Appearance domain the materials are drawn from.
@@ -234,7 +235,7 @@ impl Default for SceneConfig {
             door_width_m: 0.9,
             extra_door_probability: 0.3,
             distractors_per_10m2: 1.2,
-            robot_radius_m: 0.18,
+            passage_clearance_m: 0.37,
             grid_resolution_m: 0.05,
             appearance: AppearanceDomain::home(),
         }
@@ -292,25 +293,25 @@ impl SceneConfig {
                 "2.0 ..= 4.0",
             );
         }
-        if !(0.1..=0.5).contains(&self.robot_radius_m) {
+        if !(0.1..=0.6).contains(&self.passage_clearance_m) {
             return bad(
-                "scene.robot_radius_m",
-                self.robot_radius_m.to_string(),
-                "0.1 ..= 0.5",
+                "scene.passage_clearance_m",
+                self.passage_clearance_m.to_string(),
+                "0.1 ..= 0.6",
             );
         }
-        if !(self.door_width_m >= 2.0 * self.robot_radius_m + 0.2 && self.door_width_m <= 2.0) {
+        if !(self.door_width_m >= 2.0 * self.passage_clearance_m + 0.1 && self.door_width_m <= 2.0) {
             return bad(
                 "scene.door_width_m",
                 self.door_width_m.to_string(),
-                "2 * robot_radius_m + 0.2 ..= 2.0",
+                "2 * passage_clearance_m + 0.1 ..= 2.0",
             );
         }
-        if !(self.corridor_width_m >= 2.0 * self.robot_radius_m + 0.5 && self.corridor_width_m <= 3.0) {
+        if !(self.corridor_width_m >= 2.0 * self.passage_clearance_m + 0.3 && self.corridor_width_m <= 3.0) {
             return bad(
                 "scene.corridor_width_m",
                 self.corridor_width_m.to_string(),
-                "2 * robot_radius_m + 0.5 ..= 3.0",
+                "2 * passage_clearance_m + 0.3 ..= 3.0",
             );
         }
         if !(0.02..=0.2).contains(&self.grid_resolution_m) {
@@ -478,6 +479,125 @@ impl OccupancyGrid {
     }
 }
 
+impl OccupancyGrid {
+    /// A shortest 8-connected path of free cells from `from` to `to` (breadth first), returned as
+    /// world points every `spacing_cells` cells plus the goal; `None` when either end is occupied
+    /// or the goal cannot be reached.
+    #[must_use]
+    pub fn shortest_path(&self, from: [f64; 2], to: [f64; 2], spacing_cells: usize) -> Option<Vec<[f64; 2]>> {
+        let (sx, sy) = self.cell(from)?;
+        let (gx, gy) = self.cell(to)?;
+        if self.is_occupied(sx, sy) || self.is_occupied(gx, gy) {
+            return None;
+        }
+        let idx = |x: usize, y: usize| y * self.width + x;
+        let mut parent = vec![usize::MAX; self.width * self.height];
+        let mut queue = std::collections::VecDeque::new();
+        parent[idx(sx, sy)] = idx(sx, sy);
+        queue.push_back((sx, sy));
+        while let Some((x, y)) = queue.pop_front() {
+            if (x, y) == (gx, gy) {
+                break;
+            }
+            for (dx, dy) in [
+                (1i64, 0i64),
+                (-1, 0),
+                (0, 1),
+                (0, -1),
+                (1, 1),
+                (1, -1),
+                (-1, 1),
+                (-1, -1),
+            ] {
+                let nx = x as i64 + dx;
+                let ny = y as i64 + dy;
+                if nx < 0 || ny < 0 || nx >= self.width as i64 || ny >= self.height as i64 {
+                    continue;
+                }
+                let (nx, ny) = (nx as usize, ny as usize);
+                // No corner cutting: a diagonal move needs both side cells free.
+                if self.is_occupied(nx, ny)
+                    || self.is_occupied(nx, y)
+                    || self.is_occupied(x, ny)
+                    || parent[idx(nx, ny)] != usize::MAX
+                {
+                    continue;
+                }
+                parent[idx(nx, ny)] = idx(x, y);
+                queue.push_back((nx, ny));
+            }
+        }
+        if parent[idx(gx, gy)] == usize::MAX {
+            return None;
+        }
+        let mut cells = vec![idx(gx, gy)];
+        while let Some(&c) = cells.last() {
+            let p = parent[c];
+            if p == c {
+                break;
+            }
+            cells.push(p);
+        }
+        cells.reverse();
+        // Keep a waypoint at most `spacing_cells` along, earlier if the straight segment to it
+        // would leave free cells (so following the segments never cuts a corner).
+        let at = |c: usize| self.center(c % self.width, c / self.width);
+        let step = spacing_cells.max(1);
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i + 1 < cells.len() {
+            let mut j = (i + step).min(cells.len() - 1);
+            while j > i + 1 && !self.segment_free(at(cells[i]), at(cells[j])) {
+                j -= 1;
+            }
+            out.push(at(cells[j]));
+            i = j;
+        }
+        out.push(to);
+        Some(out)
+    }
+
+    /// Whether every cell along the segment `a`–`b` (sampled at a quarter cell) is free.
+    #[must_use]
+    pub fn segment_free(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+        let n = (len / (self.resolution_m * 0.25)).ceil().max(1.0) as usize;
+        (0..=n).all(|k| {
+            let f = k as f64 / n as f64;
+            let p = [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])];
+            self.cell(p).is_some_and(|(x, y)| !self.is_occupied(x, y))
+        })
+    }
+
+    /// The free cell nearest to `p` within `max_m` (centre of the cell), if any.
+    #[must_use]
+    pub fn nearest_free(&self, p: [f64; 2], max_m: f64) -> Option<[f64; 2]> {
+        let r = (max_m / self.resolution_m).ceil() as i64;
+        let (cx, cy) = self.cell_clamped(p);
+        let mut best: Option<(f64, [f64; 2])> = None;
+        for dy in -r..=r {
+            for dx in -r..=r {
+                let x = cx as i64 + dx;
+                let y = cy as i64 + dy;
+                if x < 0
+                    || y < 0
+                    || x >= self.width as i64
+                    || y >= self.height as i64
+                    || self.is_occupied(x as usize, y as usize)
+                {
+                    continue;
+                }
+                let c = self.center(x as usize, y as usize);
+                let d = (c[0] - p[0]).hypot(c[1] - p[1]);
+                if d <= max_m && best.is_none_or(|b| d < b.0) {
+                    best = Some((d, c));
+                }
+            }
+        }
+        best.map(|b| b.1)
+    }
+}
+
 impl Scene {
     /// Generates the home for `seed`.
     ///
@@ -569,6 +689,59 @@ impl Scene {
             grid.mark(f, radius_m.max(0.0));
         }
         grid
+    }
+
+    /// A scripted tour in legs: from the start to the reachable spot nearest the centre of every
+    /// room in index order, then back; each leg ends at its stop. Planned on the occupancy grid
+    /// grown by `clearance_m`, one waypoint about every 0.4 m. Rooms without a reachable spot are
+    /// skipped.
+    #[must_use]
+    pub fn tour(&self, clearance_m: f64) -> Vec<Vec<[f64; 2]>> {
+        self.tour_through(clearance_m, &[[0.5, 0.5]])
+    }
+
+    /// Like [`Scene::tour`], with one stop per entry of `room_points` in every room: each entry is
+    /// a position as fractions of the room's extent (`[0.5, 0.5]` is the centre), and the stop is
+    /// the reachable spot in the room nearest to it.
+    #[must_use]
+    pub fn tour_through(&self, clearance_m: f64, room_points: &[[f64; 2]]) -> Vec<Vec<[f64; 2]>> {
+        let grid = self.occupancy(0.05, clearance_m);
+        let start = [self.start.x_m, self.start.y_m];
+        let Some(mut at) = grid.nearest_free(start, 0.5) else {
+            return Vec::new();
+        };
+        let Some(seen) = grid.reachable_from(at) else {
+            return Vec::new();
+        };
+        let mut stops = Vec::new();
+        for room in &self.rooms {
+            let r = room.rect_m;
+            for f in room_points {
+                let target = [r[0] + f[0] * (r[2] - r[0]), r[1] + f[1] * (r[3] - r[1])];
+                let mut best: Option<(f64, [f64; 2])> = None;
+                for iy in 0..grid.height {
+                    for ix in 0..grid.width {
+                        let p = grid.center(ix, iy);
+                        if seen[iy * grid.width + ix] && room.contains(p) {
+                            let d = (p[0] - target[0]).hypot(p[1] - target[1]);
+                            if best.is_none_or(|b| d < b.0) {
+                                best = Some((d, p));
+                            }
+                        }
+                    }
+                }
+                stops.extend(best.map(|b| b.1));
+            }
+        }
+        stops.push(at);
+        let mut out = Vec::new();
+        for stop in stops {
+            if let Some(path) = grid.shortest_path(at, stop, 8) {
+                out.push(path);
+                at = stop;
+            }
+        }
+        out
     }
 
     /// Writes the scene as pretty JSON.
@@ -990,7 +1163,7 @@ fn build_walls(rooms: &[Room], doors: &[Door], cfg: &SceneConfig) -> Vec<Prism> 
 /// Places furniture room by room, keeping doors clear and every room reachable.
 struct Furnisher {
     rng: Rng,
-    robot_radius_m: f64,
+    passage_clearance_m: f64,
     wall_thickness_m: f64,
     distractors_per_10m2: f64,
     /// Walls only, grown by the robot radius.
@@ -1010,7 +1183,7 @@ enum Placement {
 
 impl Furnisher {
     fn new(scene: &Scene, cfg: &SceneConfig, seed: u64) -> Self {
-        let inflated = scene.occupancy(cfg.grid_resolution_m, cfg.robot_radius_m);
+        let inflated = scene.occupancy(cfg.grid_resolution_m, cfg.passage_clearance_m);
         let keep_out = scene
             .doors
             .iter()
@@ -1031,7 +1204,7 @@ impl Furnisher {
             .collect();
         Self {
             rng: Rng::new(seed),
-            robot_radius_m: cfg.robot_radius_m,
+            passage_clearance_m: cfg.passage_clearance_m,
             wall_thickness_m: cfg.wall_thickness_m,
             distractors_per_10m2: cfg.distractors_per_10m2,
             inflated,
@@ -1362,7 +1535,7 @@ impl Furnisher {
             .collect();
         let before = self.inflated.clone();
         for p in &parts {
-            self.inflated.mark(&p.prism.footprint, self.robot_radius_m);
+            self.inflated.mark(&p.prism.footprint, self.passage_clearance_m);
         }
         if !self.all_rooms_reachable(scene) {
             self.inflated = before;

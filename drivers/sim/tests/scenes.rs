@@ -19,7 +19,7 @@ fn scene_set(split: SceneSplit, n: u64) -> Vec<Scene> {
 fn every_room_is_reachable_from_the_start() {
     let cfg = SceneConfig::default();
     for scene in scene_set(SceneSplit::Train, 30) {
-        let grid = scene.occupancy(cfg.grid_resolution_m, cfg.robot_radius_m);
+        let grid = scene.occupancy(cfg.grid_resolution_m, cfg.passage_clearance_m);
         let seen = grid
             .reachable_from([scene.start.x_m, scene.start.y_m])
             .expect("start is free");
@@ -29,7 +29,7 @@ fn every_room_is_reachable_from_the_start() {
             "seed {}: rooms reached {reached:?}",
             scene.seed
         );
-        assert!(scene.clearance_m([scene.start.x_m, scene.start.y_m]) >= cfg.robot_radius_m);
+        assert!(scene.clearance_m([scene.start.x_m, scene.start.y_m]) >= cfg.passage_clearance_m);
     }
 }
 
