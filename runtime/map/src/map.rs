@@ -86,6 +86,8 @@ pub struct MapStats {
     pub column_overflow: u64,
     /// Bytes reserved by every allocation of the map.
     pub reserved_bytes: usize,
+    /// Of those, bytes of everything but the voxel block pool (objects, top-down grids, scratch).
+    pub fixed_bytes: usize,
     /// The configured budget.
     pub budget_bytes: usize,
 }
@@ -165,6 +167,7 @@ pub struct SemanticMap {
     agent: Option<Isometry3<f64>>,
     robot_m: Vector3<f64>,
     informative: f64,
+    lift_overflow: u64,
     stats: MapStats,
     voxels_occupied: u64,
 }
@@ -211,13 +214,18 @@ impl SemanticMap {
             agent: None,
             robot_m: Vector3::zeros(),
             informative: 0.0,
+            lift_overflow: 0,
             stats: MapStats::default(),
             voxels_occupied: 0,
             config,
         };
         let fixed = map.reserved_bytes_without_blocks();
         let budget = map.config.budget_bytes;
-        let blocks = budget.saturating_sub(fixed) / BLOCK_BYTES;
+        let mut blocks = budget.saturating_sub(fixed) / BLOCK_BYTES;
+        while blocks >= MIN_BLOCKS && fixed + VoxelPool::reserved_bytes_for(blocks) > budget {
+            let excess = fixed + VoxelPool::reserved_bytes_for(blocks) - budget;
+            blocks -= 1 + excess / BLOCK_BYTES;
+        }
         if blocks < MIN_BLOCKS {
             return Err(MapError::BudgetTooSmall {
                 budget,
@@ -320,6 +328,7 @@ impl SemanticMap {
         let t5 = Instant::now();
         fs.free_space_ns = (t4 - t3).as_nanos() as u64;
         fs.topdown_ns = (t5 - t4).as_nanos() as u64;
+        fs.dropped_points += std::mem::take(&mut self.lift_overflow) as usize;
         self.stats.dropped_points += fs.dropped_points as u64;
         Ok(fs)
     }
@@ -433,6 +442,12 @@ impl SemanticMap {
                     (p.z * inv).floor() as i32,
                 ];
                 if key != last {
+                    if self.keys.len() == self.keys.capacity() {
+                        // Odd box sizes can give a few more samples than max_image_pixels / stride²; the scratch
+                        // stays as allocated and the rest is counted as dropped.
+                        self.lift_overflow += 1;
+                        continue;
+                    }
                     self.keys.push(key);
                     last = key;
                 }
@@ -1067,6 +1082,7 @@ impl SemanticMap {
             objects: self.objects.in_use(),
             object_capacity: self.objects.capacity(),
             reserved_bytes: self.reserved_bytes(),
+            fixed_bytes: self.reserved_bytes_without_blocks(),
             budget_bytes: self.config.budget_bytes,
             ..self.stats
         }

@@ -2,10 +2,7 @@
 //!
 //! A block is 8×8×8 voxels. Voxel data is structure-of-arrays over the whole pool: the voxel with global index
 //! `slot * 512 + local` lives at that index in every array, so a voxel is a `u32` and neighbours in one block are
-//! an add away. The block index is a `HashMap` reserved for the pool's capacity, so it never re-allocates.
-
-use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hash, Hasher};
+//! an add away. The block index is a fixed open-addressing table (load ≤ 1/2), so it never re-allocates.
 
 /// Voxels per block edge.
 pub const BLOCK_EDGE: i32 = 8;
@@ -19,44 +16,123 @@ pub const NONE: u32 = u32::MAX;
 /// queue u32.
 pub const VOXEL_BYTES: usize = 1 + 4 + 4 + 4 + 4 + 4 + 4;
 /// Bytes of one block's header: key 12, last seen 8, occupied 2, in-use 1, eviction scratch 16, free list 4, plus
-/// one hash-index entry (16 B key/value + 1 control byte, at the index's 7/8 load: ~20 B).
-pub const BLOCK_HEADER_BYTES: usize = 12 + 8 + 2 + 1 + 16 + 4 + 20;
+/// its share of the block index (16 B per table entry, 2 to 4 entries per block: at most 64 B).
+pub const BLOCK_HEADER_BYTES: usize = 12 + 8 + 2 + 1 + 16 + 4 + 64;
 /// Bytes of one block, voxels and header.
 pub const BLOCK_BYTES: usize = BLOCK_VOXELS * VOXEL_BYTES + BLOCK_HEADER_BYTES;
 /// Block coordinates are kept within ±2^24 blocks of the origin (±838 km at 0.05 m voxels); farther points are
 /// dropped.
 pub const MAX_BLOCK_COORD: i32 = 1 << 24;
 
-/// Integer block coordinates, hashed with one multiply per coordinate.
+/// Integer block coordinates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct BlockKey(pub [i32; 3]);
 
-impl Hash for BlockKey {
-    fn hash<H: Hasher>(&self, state: &mut H) {
+impl BlockKey {
+    #[inline]
+    fn hash(self) -> u64 {
         let [x, y, z] = self.0.map(|c| u64::from(c as u32));
-        state.write_u64(
-            x.wrapping_mul(0x9E37_79B9_7F4A_7C15)
-                ^ y.wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
-                ^ z.wrapping_mul(0x1656_67B1_9E37_79F9),
-        );
+        let h = x.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            ^ y.wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+            ^ z.wrapping_mul(0x1656_67B1_9E37_79F9);
+        h ^ (h >> 29)
     }
 }
 
-/// Passes the already mixed key through, folding the high bits down for the table index.
-#[derive(Debug, Default, Clone, Copy)]
-pub struct KeyHasher(u64);
+/// Open-addressing block index with linear probing and backward-shift deletion: a fixed table of at least twice
+/// the pool's blocks (load ≤ 1/2), allocated once, no tombstones, so it never re-hashes or grows.
+#[derive(Debug)]
+struct BlockIndex {
+    keys: Vec<BlockKey>,
+    slots: Vec<u32>,
+    mask: usize,
+    len: usize,
+}
 
-impl Hasher for KeyHasher {
-    fn write(&mut self, bytes: &[u8]) {
-        for b in bytes {
-            self.0 = (self.0.rotate_left(8) ^ u64::from(*b)).wrapping_mul(0x100_0000_01B3);
+impl BlockIndex {
+    fn new(capacity: usize) -> Self {
+        let size = (2 * capacity).max(2).next_power_of_two();
+        Self {
+            keys: vec![BlockKey([0; 3]); size],
+            slots: vec![NONE; size],
+            mask: size - 1,
+            len: 0,
         }
     }
-    fn write_u64(&mut self, v: u64) {
-        self.0 = v ^ (v >> 29);
+
+    fn table_size(capacity: usize) -> usize {
+        (2 * capacity).max(2).next_power_of_two()
     }
-    fn finish(&self) -> u64 {
-        self.0
+
+    fn reserved_bytes(&self) -> usize {
+        12 * self.keys.capacity() + 4 * self.slots.capacity()
+    }
+
+    #[inline]
+    fn get(&self, key: BlockKey) -> Option<u32> {
+        let mut i = key.hash() as usize & self.mask;
+        loop {
+            let s = self.slots[i];
+            if s == NONE {
+                return None;
+            }
+            if self.keys[i] == key {
+                return Some(s);
+            }
+            i = (i + 1) & self.mask;
+        }
+    }
+
+    /// Inserts a key known to be absent (the pool never holds more blocks than half the table).
+    fn insert(&mut self, key: BlockKey, slot: u32) {
+        let mut i = key.hash() as usize & self.mask;
+        while self.slots[i] != NONE {
+            i = (i + 1) & self.mask;
+        }
+        self.keys[i] = key;
+        self.slots[i] = slot;
+        self.len += 1;
+    }
+
+    fn remove(&mut self, key: BlockKey) {
+        let mut i = key.hash() as usize & self.mask;
+        loop {
+            if self.slots[i] == NONE {
+                return;
+            }
+            if self.keys[i] == key {
+                break;
+            }
+            i = (i + 1) & self.mask;
+        }
+        // Backward shift: pull later entries of the probe run into the hole unless that would move them before
+        // their home bucket.
+        let mut hole = i;
+        let mut j = i;
+        loop {
+            j = (j + 1) & self.mask;
+            if self.slots[j] == NONE {
+                break;
+            }
+            let home = self.keys[j].hash() as usize & self.mask;
+            let dist_home_to_j = j.wrapping_sub(home) & self.mask;
+            let dist_hole_to_j = j.wrapping_sub(hole) & self.mask;
+            if dist_home_to_j >= dist_hole_to_j {
+                self.keys[hole] = self.keys[j];
+                self.slots[hole] = self.slots[j];
+                hole = j;
+            }
+        }
+        self.slots[hole] = NONE;
+        self.len -= 1;
+    }
+
+    fn keys(&self) -> impl Iterator<Item = BlockKey> + '_ {
+        self.keys
+            .iter()
+            .zip(&self.slots)
+            .filter(|(_, s)| **s != NONE)
+            .map(|(k, _)| *k)
     }
 }
 
@@ -96,7 +172,7 @@ pub struct VoxelPool {
     /// Eviction ordering scratch: (distance band, last seen, slot).
     pub evict_scratch: Vec<(u32, u64, u32)>,
     free: Vec<u32>,
-    index: HashMap<BlockKey, u32, BuildHasherDefault<KeyHasher>>,
+    index: BlockIndex,
     cache: (BlockKey, u32),
     capacity_blocks: usize,
 }
@@ -105,8 +181,7 @@ impl VoxelPool {
     /// A pool of `capacity_blocks` blocks, every array allocated now.
     pub fn new(capacity_blocks: usize) -> Self {
         let voxels = capacity_blocks * BLOCK_VOXELS;
-        let mut index = HashMap::with_hasher(BuildHasherDefault::default());
-        index.reserve(capacity_blocks);
+        let index = BlockIndex::new(capacity_blocks);
         Self {
             class: vec![EMPTY; voxels],
             score: vec![0.0; voxels],
@@ -142,7 +217,13 @@ impl VoxelPool {
             + 2 * self.block_occupied.capacity()
             + self.block_in_use.capacity()
             + 16 * self.evict_scratch.capacity()
-            + (16 + 1) * self.index.capacity()
+            + self.index.reserved_bytes()
+    }
+
+    /// Bytes a pool of `blocks` blocks reserves (computed, nothing allocated).
+    pub fn reserved_bytes_for(blocks: usize) -> usize {
+        let per_block = BLOCK_VOXELS * VOXEL_BYTES + 12 + 8 + 2 + 1 + 16 + 4;
+        blocks * per_block + 16 * BlockIndex::table_size(blocks)
     }
 
     /// Blocks the pool can hold.
@@ -152,7 +233,7 @@ impl VoxelPool {
 
     /// Blocks in use.
     pub fn blocks_in_use(&self) -> usize {
-        self.index.len()
+        self.index.len
     }
 
     /// Slot of a block, through a one-entry cache.
@@ -161,7 +242,7 @@ impl VoxelPool {
         if self.cache.0 == key {
             return Some(self.cache.1);
         }
-        let slot = *self.index.get(&key)?;
+        let slot = self.index.get(key)?;
         self.cache = (key, slot);
         Some(slot)
     }
@@ -196,7 +277,7 @@ impl VoxelPool {
     /// Returns an emptied slot to the free list (its voxels must already be cleared).
     pub fn release_block(&mut self, slot: u32) {
         let s = slot as usize;
-        self.index.remove(&self.block_key[s]);
+        self.index.remove(self.block_key[s]);
         self.block_in_use[s] = false;
         self.block_occupied[s] = 0;
         if self.cache.1 == slot {
@@ -221,5 +302,38 @@ impl VoxelPool {
     /// Keys of the blocks in use (for tests and snapshots).
     pub fn block_keys(&self) -> Vec<[i32; 3]> {
         self.index.keys().map(|k| k.0).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::HashMap;
+
+    use proptest::prelude::*;
+
+    use super::*;
+
+    proptest! {
+        #[test]
+        fn block_index_equals_a_hash_map(ops in prop::collection::vec((any::<bool>(), -6i32..6, -6i32..6, -2i32..2), 1..400)) {
+            let cap = 64;
+            let mut index = BlockIndex::new(cap);
+            let mut reference: HashMap<[i32; 3], u32> = HashMap::new();
+            for (i, (insert, x, y, z)) in ops.into_iter().enumerate() {
+                let key = BlockKey([x, y, z]);
+                if insert && reference.len() < cap && !reference.contains_key(&key.0) {
+                    index.insert(key, i as u32);
+                    reference.insert(key.0, i as u32);
+                } else if !insert {
+                    index.remove(key);
+                    reference.remove(&key.0);
+                }
+                prop_assert_eq!(index.len, reference.len());
+                for (k, v) in &reference {
+                    prop_assert_eq!(index.get(BlockKey(*k)), Some(*v));
+                }
+                prop_assert_eq!(index.get(BlockKey([100, 100, 100])), None);
+            }
+        }
     }
 }

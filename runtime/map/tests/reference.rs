@@ -185,7 +185,7 @@ proptest! {
         let mut cfg = small_config();
         cfg.max_objects = 256;
         let probe = SemanticMap::new(MapConfig { budget_bytes: 64 << 20, ..cfg.clone() }).unwrap();
-        let fixed = probe.reserved_bytes() - probe.stats().block_capacity * lookaround_map::BLOCK_BYTES;
+        let fixed = probe.stats().fixed_bytes;
         cfg.budget_bytes = fixed + 20 * lookaround_map::BLOCK_BYTES;
         let mut map = SemanticMap::new(cfg).unwrap();
         let frames: Vec<Vec<Det>> = frames
@@ -216,7 +216,7 @@ proptest! {
     ) {
         let mut cfg = small_config();
         let probe = SemanticMap::new(MapConfig { budget_bytes: 64 << 20, ..cfg.clone() }).unwrap();
-        let fixed = probe.reserved_bytes() - probe.stats().block_capacity * lookaround_map::BLOCK_BYTES;
+        let fixed = probe.stats().fixed_bytes;
         cfg.budget_bytes = fixed + budget_blocks * lookaround_map::BLOCK_BYTES + 1000;
         let mut map = SemanticMap::new(cfg).unwrap();
         let reserved = map.reserved_bytes();
@@ -238,7 +238,7 @@ proptest! {
         let mut cfg = small_config();
         cfg.evict_fraction = 1e-6; // one block per eviction
         let probe = SemanticMap::new(MapConfig { budget_bytes: 64 << 20, ..cfg.clone() }).unwrap();
-        let fixed = probe.reserved_bytes() - probe.stats().block_capacity * lookaround_map::BLOCK_BYTES;
+        let fixed = probe.stats().fixed_bytes;
         cfg.budget_bytes = fixed + 24 * lookaround_map::BLOCK_BYTES;
         let mut map = SemanticMap::new(cfg).unwrap();
         map.update_pose(Isometry3::translation(robot.0, robot.1, 0.0)).unwrap();
