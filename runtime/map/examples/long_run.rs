@@ -41,14 +41,14 @@ fn trajectory(i: usize) -> ([f64; 2], f64) {
     let along = s - row as f64 * seg;
     let y = -half + row as f64 * spacing;
     let (x, mut heading, y) = if along <= row_len {
-        let dir = if row % 2 == 0 { 1.0 } else { -1.0 };
+        let dir = if row.is_multiple_of(2) { 1.0 } else { -1.0 };
         (
             -half * dir + along * dir,
             if dir > 0.0 { 0.0 } else { std::f64::consts::PI },
             y,
         )
     } else {
-        let x = if row % 2 == 0 { half } else { -half };
+        let x = if row.is_multiple_of(2) { half } else { -half };
         (x, std::f64::consts::FRAC_PI_2, y + (along - row_len))
     };
     if back {
@@ -135,7 +135,7 @@ fn main() {
         .unwrap();
         let _ = map.topdown();
         map_s += t.elapsed().as_secs_f64();
-        if (i + 1) % 1000 == 0 || i == 0 {
+        if (i + 1).is_multiple_of(1000) || i == 0 {
             let s = map.stats();
             println!(
                 "{:>6} {:>10} {:>10} {:>7} {:>9} {:>10} {:>8} {:>9.3}",
