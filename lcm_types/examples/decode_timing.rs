@@ -34,8 +34,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     std::fs::write(out_dir.join("rgbd_frame_640x480.bin"), &frame)?;
     std::fs::write(out_dir.join("detections_10_masks.bin"), &dets)?;
     let runs = [
-        ("rgbd_frame_640x480", "lookaround.rgbd_frame_t", frame.len(), time_decode::<RgbdFrame>(&frame, 300)?),
-        ("detections_10_masks", "lookaround.detections_t", dets.len(), time_decode::<Detections>(&dets, 3000)?),
+        (
+            "rgbd_frame_640x480",
+            "lookaround.rgbd_frame_t",
+            frame.len(),
+            time_decode::<RgbdFrame>(&frame, 300)?,
+        ),
+        (
+            "detections_10_masks",
+            "lookaround.detections_t",
+            dets.len(),
+            time_decode::<Detections>(&dets, 3000)?,
+        ),
     ];
     for (name, type_name, bytes, ns) in runs {
         println!(

@@ -58,7 +58,7 @@ pub fn decode_into(runs: &[i32], out: &mut [bool]) -> Result<(), RleError> {
     let mut covered: u64 = 0;
     for (index, &value) in runs.iter().enumerate() {
         let len = u64::try_from(value).map_err(|_| RleError::NegativeRun { index, value })?;
-        covered += len;
+        covered = covered.saturating_add(len);
     }
     let expected = out.len() as u64;
     if covered != expected {

@@ -254,6 +254,7 @@ pub fn fixture_cases() -> Vec<Case> {
         text: "ünïcødé ✓ \u{1F600}".into(),
         flag: true,
         raw: 255,
+        r#type: 3,
     };
     let arrays = fx::Arrays {
         n8: 2,
@@ -279,6 +280,7 @@ pub fn fixture_cases() -> Vec<Case> {
             vec!["c".into(), "d".into()],
             vec!["e".into(), "".into()],
         ],
+        planes: [vec![1, 2], vec![254, 255]],
         a: [9.0, 8.0],
         b: 7.0,
         c: vec![6.0],
