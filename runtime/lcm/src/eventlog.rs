@@ -234,15 +234,16 @@ impl<R: Read + Seek> LogReader<R> {
             self.inner.read_exact(&mut data)?;
             self.position += (header.channel_bytes + header.data_bytes) as u64;
             let followed_well = self.position == self.end || {
+                // At most 4 bytes: the next sync word, or the start of one where the file is cut.
+                let available = (self.end - self.position).min(4) as usize;
                 let mut next = [0u8; 4];
-                let available = self.end - self.position;
-                if available < 4 {
-                    false
-                } else {
-                    self.inner.read_exact(&mut next)?;
-                    self.inner.seek_relative(-4)?;
-                    u32::from_be_bytes(next) == SYNC_WORD
+                self.inner.read_exact(&mut next[..available])?;
+                self.inner.seek_relative(-(available as i64))?;
+                let sync = SYNC_WORD.to_be_bytes();
+                if available < 4 && next[..available] == sync[..available] {
+                    self.stats.truncated_tail = true;
                 }
+                next[..available] == sync[..available]
             };
             let channel = String::from_utf8(channel);
             match channel {
