@@ -45,7 +45,14 @@ pub enum DecodeError {
         type_name: &'static str,
         field: &'static str,
     },
+    /// Structs nest deeper than [`MAX_NESTING`] (only recursive types can): refused before the stack runs out.
+    #[error("{type_name} nests structs deeper than {limit} levels")]
+    Depth { type_name: &'static str, limit: usize },
 }
+
+/// How deep structs may nest in one decoded message. Only a recursive type (one that holds itself through a
+/// variable-length array) can reach it; the lookaround types nest three levels at most.
+pub const MAX_NESTING: usize = 64;
 
 /// Why a message value should not be sent as it is.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -120,6 +127,7 @@ pub struct Reader<'a> {
     bytes: &'a [u8],
     offset: usize,
     type_name: &'static str,
+    depth: usize,
 }
 
 impl<'a> Reader<'a> {
@@ -129,7 +137,25 @@ impl<'a> Reader<'a> {
             bytes,
             offset: 0,
             type_name,
+            depth: 0,
         }
+    }
+
+    /// Called by a struct's decoder before its members: one level deeper, refused past [`MAX_NESTING`].
+    pub fn enter(&mut self) -> Result<(), DecodeError> {
+        if self.depth >= MAX_NESTING {
+            return Err(DecodeError::Depth {
+                type_name: self.type_name,
+                limit: MAX_NESTING,
+            });
+        }
+        self.depth += 1;
+        Ok(())
+    }
+
+    /// Called by a struct's decoder after its members.
+    pub fn leave(&mut self) {
+        self.depth = self.depth.saturating_sub(1);
     }
 
     /// Bytes not yet read.

@@ -213,3 +213,41 @@ fn json_is_what_spy_prints() {
         Err(DecodeError::Truncated { .. })
     ));
 }
+
+#[test]
+fn deep_recursion_is_refused_not_a_stack_overflow() {
+    use common::fixture_types::fixtures::Tree;
+    use lcm_types::Message;
+    use lcm_types::codec::MAX_NESTING;
+    let nest = |depth: usize| {
+        let mut tree = Tree {
+            label: "leaf".into(),
+            num_children: 0,
+            children: vec![],
+        };
+        for _ in 1..depth {
+            tree = Tree {
+                label: "node".into(),
+                num_children: 1,
+                children: vec![tree],
+            };
+        }
+        tree
+    };
+    let ok = nest(MAX_NESTING);
+    assert_eq!(Tree::decode(&ok.encode_to_vec()), Ok(ok));
+    let too_deep = nest(MAX_NESTING + 1).encode_to_vec();
+    assert_eq!(
+        Tree::decode(&too_deep),
+        Err(DecodeError::Depth {
+            type_name: "fixtures.tree_t",
+            limit: MAX_NESTING
+        })
+    );
+    // A hostile 900 kB of nested headers (each level: an empty label and one child) is refused the same way.
+    let mut hostile = Tree::FINGERPRINT.to_be_bytes().to_vec();
+    for _ in 0..100_000 {
+        hostile.extend_from_slice(&[0, 0, 0, 1, 0, 0, 0, 0, 1]);
+    }
+    assert!(matches!(Tree::decode(&hostile), Err(DecodeError::Depth { .. })));
+}

@@ -471,9 +471,7 @@ impl Emitter<'_> {
             ind + 1,
             "fn decode_dims(r: &mut Reader<'_>, _field: &'static str, _dims: &[i64]) -> Result<Self, DecodeError> {",
         );
-        if s.members.is_empty() {
-            self.line(ind + 2, "let _ = r;");
-        }
+        self.line(ind + 2, "r.enter()?;");
         for m in &s.members {
             let dims: Vec<String> = m
                 .dims
@@ -499,6 +497,7 @@ impl Emitter<'_> {
             .iter()
             .map(|m| format!("{}: m_{}", field_ident(&m.name), m.name))
             .collect();
+        self.line(ind + 2, "r.leave();");
         self.line(ind + 2, &format!("Ok(Self {{ {} }})", fields.join(", ")));
         self.line(ind + 1, "}");
 
