@@ -116,3 +116,59 @@ fn encodings_equal_lcm_gen_python() {
         }
     }
 }
+
+#[test]
+fn rle_masks_decode_in_python_with_the_documented_one_liner() {
+    use lcm_types::Message;
+    use lcm_types::lookaround::MaskRle;
+    let tools = tools();
+    let py = reference_python(&tools);
+    let dir = tempfile::tempdir().unwrap();
+    // A ring with a hole, first pixel inside, and an all-outside mask.
+    let (w, h) = (13, 7);
+    let ring: Vec<bool> = (0..w * h)
+        .map(|p| {
+            let (x, y) = (p % w - 6, p / w - 3);
+            x * x + y * y <= 16 && x * x + y * y > 2 || p == 0
+        })
+        .collect();
+    for (name, mask) in [("ring", ring), ("empty", vec![false; 12])] {
+        let rle = MaskRle::from_mask(
+            5,
+            9,
+            if name == "ring" { w } else { 4 },
+            if name == "ring" { h } else { 3 },
+            &mask,
+        )
+        .unwrap();
+        let mut back = vec![false; mask.len()];
+        rle.decode_into(&mut back).unwrap();
+        assert_eq!(back, mask);
+        std::fs::write(dir.path().join(format!("{name}.bin")), rle.encode_to_vec()).unwrap();
+        let bits: Vec<u8> = mask.iter().map(|&b| u8::from(b)).collect();
+        std::fs::write(dir.path().join(format!("{name}.mask")), bits).unwrap();
+    }
+    let script = "import sys, pathlib, numpy\n\
+        from lookaround import mask_rle_t\n\
+        for name in ('ring', 'empty'):\n\
+        \x20   d = pathlib.Path(sys.argv[1])\n\
+        \x20   m = mask_rle_t.decode((d / (name + '.bin')).read_bytes())\n\
+        \x20   runs = m.runs\n\
+        \x20   got = numpy.repeat(numpy.arange(len(runs)) % 2, runs).astype(bool).reshape(m.height, m.width)\n\
+        \x20   want = numpy.frombuffer((d / (name + '.mask')).read_bytes(), dtype=numpy.uint8).astype(bool)\n\
+        \x20   assert (got.ravel() == want).all(), name\n\
+        print('ok')\n";
+    let output = Command::new(&tools.python)
+        .arg("-c")
+        .arg(script)
+        .arg(dir.path())
+        .env("PYTHONPATH", py.path())
+        .output()
+        .unwrap();
+    assert_eq!(
+        String::from_utf8_lossy(&output.stdout).trim(),
+        "ok",
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
