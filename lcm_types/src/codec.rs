@@ -600,8 +600,22 @@ impl<T: Field, const N: usize> Field for [T; N] {
             return Err(bad_dims(r, field));
         };
         let n = i64::try_from(N).map_err(|_| bad_dims(r, field))?;
-        let values: Vec<T> = decode_elements(r, field, n, rest)?;
-        values.try_into().map_err(|_| bad_dims(r, field))
+        r.count(field, n, T::min_bytes_dims(rest))?;
+        // Built in place (no Vec per array); the first error wins and ends the decode.
+        let mut failed = None;
+        let values = std::array::from_fn(|_| {
+            if failed.is_some() {
+                return T::default_value();
+            }
+            T::decode_dims(r, field, rest).unwrap_or_else(|e| {
+                failed = Some(e);
+                T::default_value()
+            })
+        });
+        match failed {
+            Some(e) => Err(e),
+            None => Ok(values),
+        }
     }
     fn min_bytes_dims(dims: &[i64]) -> usize {
         N.saturating_mul(T::min_bytes_dims(dims.get(1..).unwrap_or(&[])))
