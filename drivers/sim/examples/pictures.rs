@@ -2,6 +2,7 @@
 //! detections overlaid).
 //!
 //! `cargo run -p lookaround_sim --example pictures -- --out DIR [--seed N] [--width W --height H]`
+//! also writes the scene as `scene.json` (loadable with `Scene::load`).
 
 use std::path::{Path, PathBuf};
 
@@ -365,38 +366,33 @@ fn run() -> Result<(), String> {
         ..SimConfig::default()
     };
     let mut sim = Sim::new(config).map_err(|e| e.to_string())?;
-    // Visit every room's centre in turn, photographing on arrival after a look around.
-    let rooms: Vec<[f64; 2]> = sim.scene().rooms.iter().map(|r| r.center()).collect();
+    // Tour every room; at each stop turn a full circle and keep the view with most detections.
+    let legs = sim.scene().tour(sim.config().scene.passage_clearance_m);
     let mut trajectory = vec![[sim.robot().pose().x_m, sim.robot().pose().y_m]];
-    let mut shots = 0;
     let mut obs = Observation::default();
-    for (k, target) in rooms.iter().enumerate() {
-        let mut follower = PathFollower::new(vec![*target], 0.3).map_err(|e| e.to_string())?;
-        for _ in 0..200 {
-            match sim.follow(&mut follower) {
-                Some(o) if o.collided => {
-                    sim.step(Action::TurnLeft);
-                    sim.step(Action::MoveForward);
-                }
-                Some(_) => {}
-                None => break,
-            }
+    for (k, leg) in legs.iter().enumerate().take(legs.len().saturating_sub(1)) {
+        let mut follower = PathFollower::new(leg.clone(), 0.15).map_err(|e| e.to_string())?;
+        while sim.follow(&mut follower).is_some() {
             let p = sim.robot().pose();
             trajectory.push([p.x_m, p.y_m]);
         }
-        for turn in 0..4 {
-            for _ in 0..9 {
-                sim.step(Action::TurnLeft);
-            }
-            if shots < 6 && turn % 2 == 0 {
-                sim.observe_into(&mut obs);
-                let name = out.join(format!("frame_room{k}_{turn}.png"));
-                frames_png(&obs, &name)?;
-                println!("{} ({} detections)", name.display(), obs.detections.len());
-                shots += 1;
+        let mut best: Option<(usize, Observation)> = None;
+        for _ in 0..36 {
+            sim.step(Action::TurnLeft);
+            sim.observe_into(&mut obs);
+            if best.as_ref().is_none_or(|b| obs.detections.len() > b.0) {
+                best = Some((obs.detections.len(), obs.clone()));
             }
         }
+        if let Some((n, view)) = best {
+            let name = out.join(format!("frame_stop{k}.png"));
+            frames_png(&view, &name)?;
+            println!("{} ({n} detections)", name.display());
+        }
     }
+    let scene_file = out.join("scene.json");
+    sim.scene().save(&scene_file).map_err(|e| e.to_string())?;
+    println!("{}", scene_file.display());
     let plan = out.join("scene_top_down.png");
     top_down(sim.scene(), &trajectory, &plan)?;
     println!("{}", plan.display());

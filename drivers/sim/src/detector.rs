@@ -218,8 +218,9 @@ pub struct Detection {
     pub gt_instance_id: u16,
 }
 
-/// Ground truth for one object seen in a frame (at least one visible pixel).
-#[derive(Debug, Clone, PartialEq)]
+/// Ground truth for one object seen in a frame (at least one visible pixel); serialisable for
+/// evaluation exports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct InstanceTruth {
     /// Instance id (as in the id buffer).
     pub instance_id: u16,

@@ -178,6 +178,12 @@ impl Footprint {
     /// Where the ray `origin + t * dir` (dir need not be unit) crosses the footprint.
     #[must_use]
     pub fn span(&self, origin: [f64; 2], dir: [f64; 2]) -> Option<Span> {
+        self.prepare().span(origin, dir)
+    }
+
+    /// The footprint with its rotation precomputed, for casting many rays.
+    #[must_use]
+    pub fn prepare(&self) -> PreparedFootprint {
         match *self {
             Self::Rect {
                 cx_m,
@@ -186,12 +192,79 @@ impl Footprint {
                 hy_m,
                 yaw_rad,
             } => {
-                let (s, c) = yaw_rad.sin_cos();
-                let ox = origin[0] - cx_m;
-                let oy = origin[1] - cy_m;
+                let (sin, cos) = yaw_rad.sin_cos();
+                PreparedFootprint::Rect {
+                    center: [cx_m, cy_m],
+                    cos,
+                    sin,
+                    half: [hx_m, hy_m],
+                }
+            }
+            Self::Disk { cx_m, cy_m, radius_m } => PreparedFootprint::Disk {
+                center: [cx_m, cy_m],
+                radius: radius_m,
+            },
+        }
+    }
+
+    /// Whether two footprints overlap after growing `self` by `margin_m` (conservative for disks:
+    /// tested on outline points and centres).
+    #[must_use]
+    pub fn overlaps(&self, other: &Footprint, margin_m: f64) -> bool {
+        let a = self.aabb();
+        let b = other.aabb();
+        if a[0] - margin_m > b[2]
+            || b[0] > a[2] + margin_m
+            || a[1] - margin_m > b[3]
+            || b[1] > a[3] + margin_m
+        {
+            return false;
+        }
+        // Separating-axis test on the polygon outlines (disks as 16-gons grown by a hair).
+        let pa = self.outline();
+        let pb = other.outline();
+        !separated(&pa, &pb, margin_m)
+    }
+}
+
+/// A [`Footprint`] ready for ray casting (rotation as cosine and sine).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PreparedFootprint {
+    /// A rectangle.
+    Rect {
+        /// Centre (m).
+        center: [f64; 2],
+        /// Cosine of the yaw.
+        cos: f64,
+        /// Sine of the yaw.
+        sin: f64,
+        /// Half sizes along the rectangle's own axes (m).
+        half: [f64; 2],
+    },
+    /// A disk.
+    Disk {
+        /// Centre (m).
+        center: [f64; 2],
+        /// Radius (m).
+        radius: f64,
+    },
+}
+
+impl PreparedFootprint {
+    /// Where the ray `origin + t * dir` (dir need not be unit) crosses the footprint.
+    #[must_use]
+    pub fn span(&self, origin: [f64; 2], dir: [f64; 2]) -> Option<Span> {
+        match *self {
+            Self::Rect {
+                center,
+                cos: c,
+                sin: s,
+                half,
+            } => {
+                let ox = origin[0] - center[0];
+                let oy = origin[1] - center[1];
                 let lo = [c * ox + s * oy, -s * ox + c * oy];
                 let ld = [c * dir[0] + s * dir[1], -s * dir[0] + c * dir[1]];
-                let half = [hx_m, hy_m];
                 let mut t_in = f64::NEG_INFINITY;
                 let mut t_out = f64::INFINITY;
                 let mut axis_in = 0usize;
@@ -234,12 +307,12 @@ impl Footprint {
                     normal_in,
                 })
             }
-            Self::Disk { cx_m, cy_m, radius_m } => {
-                let ox = origin[0] - cx_m;
-                let oy = origin[1] - cy_m;
+            Self::Disk { center, radius } => {
+                let ox = origin[0] - center[0];
+                let oy = origin[1] - center[1];
                 let a = dir[0] * dir[0] + dir[1] * dir[1];
                 let b = ox * dir[0] + oy * dir[1];
-                let cc = ox * ox + oy * oy - radius_m * radius_m;
+                let cc = ox * ox + oy * oy - radius * radius;
                 let disc = b * b - a * cc;
                 if disc < 0.0 || a <= 0.0 {
                     return None;
@@ -257,25 +330,6 @@ impl Footprint {
                 })
             }
         }
-    }
-
-    /// Whether two footprints overlap after growing `self` by `margin_m` (conservative for disks:
-    /// tested on outline points and centres).
-    #[must_use]
-    pub fn overlaps(&self, other: &Footprint, margin_m: f64) -> bool {
-        let a = self.aabb();
-        let b = other.aabb();
-        if a[0] - margin_m > b[2]
-            || b[0] > a[2] + margin_m
-            || a[1] - margin_m > b[3]
-            || b[1] > a[3] + margin_m
-        {
-            return false;
-        }
-        // Separating-axis test on the polygon outlines (disks as 16-gons grown by a hair).
-        let pa = self.outline();
-        let pb = other.outline();
-        !separated(&pa, &pb, margin_m)
     }
 }
 

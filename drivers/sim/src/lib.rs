@@ -31,6 +31,6 @@ pub use detector::{Detection, Detector, DetectorConfig, InstanceTruth, Mask};
 pub use error::SimError;
 pub use geometry::Pose2;
 pub use render::{InstancePixels, Renderer, RgbdFrame};
-pub use robot::{Action, OdometryNoiseConfig, PathFollower, Robot, RobotConfig, StepOutcome};
+pub use robot::{Action, OdometryNoiseConfig, PathFollower, RandomWalk, Robot, RobotConfig, StepOutcome};
 pub use scene::{OccupancyGrid, Scene, SceneConfig, SceneSplit};
 pub use sim::{Observation, Sim, SimConfig};

@@ -13,7 +13,7 @@
 
 use crate::appearance::{Material, StructureAppearance};
 use crate::camera::{CameraConfig, Intrinsics};
-use crate::geometry::{Footprint, Pose2};
+use crate::geometry::{Pose2, PreparedFootprint};
 use crate::rng;
 use crate::scene::{PartRole, Scene};
 
@@ -71,7 +71,7 @@ pub struct InstancePixels {
 
 #[derive(Debug, Clone, Copy)]
 struct Solid {
-    footprint: Footprint,
+    footprint: PreparedFootprint,
     z0: f64,
     z1: f64,
     /// 0 for walls, otherwise the object's instance id.
@@ -117,7 +117,7 @@ impl Renderer {
             .walls
             .iter()
             .map(|w| Solid {
-                footprint: w.footprint,
+                footprint: w.footprint.prepare(),
                 z0: w.z0_m,
                 z1: w.z1_m,
                 owner: 0,
@@ -131,7 +131,7 @@ impl Renderer {
                     PartRole::Secondary => o.appearance.secondary,
                 };
                 solids.push(Solid {
-                    footprint: p.prism.footprint,
+                    footprint: p.prism.footprint.prepare(),
                     z0: p.prism.z0_m,
                     z1: p.prism.z1_m,
                     owner: o.instance_id,

@@ -292,3 +292,49 @@ impl PathFollower {
         }
     }
 }
+
+/// A seeded random walk for scripted runs: forward with probability `forward_probability`,
+/// otherwise a turn; after a collision it keeps turning one way for 3 to 9 steps.
+#[derive(Debug, Clone)]
+pub struct RandomWalk {
+    rng: Rng,
+    forward_probability: f64,
+    turns_left: u32,
+    turn: Action,
+}
+
+impl RandomWalk {
+    /// A walk drawn from `seed`; `forward_probability` is clamped to 0..=1.
+    #[must_use]
+    pub fn new(seed: u64, forward_probability: f64) -> Self {
+        Self {
+            rng: Rng::new(seed ^ 0x7761_6c6b),
+            forward_probability: forward_probability.clamp(0.0, 1.0),
+            turns_left: 0,
+            turn: Action::TurnLeft,
+        }
+    }
+
+    /// The next action, given what the previous one did (`None` at the start).
+    pub fn next_action(&mut self, last: Option<StepOutcome>) -> Action {
+        if last.is_some_and(|o| o.collided) {
+            self.turns_left = self.rng.int(3, 9) as u32;
+            self.turn = if self.rng.chance(0.5) {
+                Action::TurnLeft
+            } else {
+                Action::TurnRight
+            };
+        }
+        if self.turns_left > 0 {
+            self.turns_left -= 1;
+            return self.turn;
+        }
+        if self.rng.chance(self.forward_probability) {
+            Action::MoveForward
+        } else if self.rng.chance(0.5) {
+            Action::TurnLeft
+        } else {
+            Action::TurnRight
+        }
+    }
+}

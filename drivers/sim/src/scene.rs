@@ -783,8 +783,15 @@ impl Scene {
     /// [`SimError::InvalidScene`] naming the first problem.
     pub fn check(&self) -> Result<(), SimError> {
         let bad = |what: String| Err(SimError::InvalidScene { reason: what });
-        if self.rooms.is_empty() {
-            return bad("no rooms".into());
+        if self.rooms.is_empty() || self.rooms.len() > 64 {
+            return bad(format!("{} rooms, expected 1..=64", self.rooms.len()));
+        }
+        if self.walls.len() > 4096 || self.doors.len() > 1024 {
+            return bad(format!(
+                "{} walls and {} doors, at most 4096 and 1024",
+                self.walls.len(),
+                self.doors.len()
+            ));
         }
         if self.objects.len() >= usize::from(u16::MAX) {
             return bad(format!(

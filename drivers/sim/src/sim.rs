@@ -12,7 +12,7 @@ use crate::robot::{Action, PathFollower, Robot, RobotConfig, StepOutcome};
 use crate::scene::{Scene, SceneConfig};
 
 /// Everything the simulator needs; loads from the `[sim]` table of the project's TOML.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimConfig {
     /// Scene seed used by [`Sim::new`] (see [`crate::SceneSplit`] for the train/val/test ranges).
@@ -25,8 +25,21 @@ pub struct SimConfig {
     pub robot: RobotConfig,
     /// The synthetic detector.
     pub detector: DetectorConfig,
-    /// Simulated time per action (ns); 0 means the default of 0.5 s.
+    /// Simulated time per action (ns), 1 ms ..= 10 s.
     pub step_period_ns: u64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            scene_seed: 0,
+            scene: SceneConfig::default(),
+            camera: CameraConfig::default(),
+            robot: RobotConfig::default(),
+            detector: DetectorConfig::default(),
+            step_period_ns: 500_000_000,
+        }
+    }
 }
 
 impl SimConfig {
@@ -38,15 +51,15 @@ impl SimConfig {
         self.scene.validate()?;
         self.camera.validate()?;
         self.robot.validate()?;
-        self.detector.validate()
-    }
-
-    fn period_ns(&self) -> u64 {
-        if self.step_period_ns == 0 {
-            500_000_000
-        } else {
-            self.step_period_ns
+        self.detector.validate()?;
+        if !(1_000_000..=10_000_000_000).contains(&self.step_period_ns) {
+            return Err(SimError::Config {
+                field: "sim.step_period_ns",
+                value: self.step_period_ns.to_string(),
+                allowed: "1_000_000 ..= 10_000_000_000",
+            });
         }
+        Ok(())
     }
 }
 
@@ -209,7 +222,7 @@ impl Sim {
     /// Simulated time since reset (ns).
     #[must_use]
     pub fn stamp_ns(&self) -> u64 {
-        self.steps.saturating_mul(self.config.period_ns())
+        self.steps.saturating_mul(self.config.step_period_ns)
     }
 
     /// The scene.
@@ -234,5 +247,41 @@ impl Sim {
     #[must_use]
     pub fn detector(&self) -> &Detector {
         &self.detector
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, reason = "tests fail loudly")]
+    use super::*;
+
+    #[test]
+    fn loads_from_toml_with_nested_sections() {
+        let text = "scene_seed = 1_100_004\nstep_period_ns = 100_000_000\n[camera]\nwidth = 320\nheight = 240\nhfov_deg = 87.0\nvfov_deg = 58.0\nheight_m = 1.2\n[camera.noise]\nenabled = true\n[robot.odometry]\nenabled = true\n[detector]\nmin_score = 0.5\n";
+        let c: SimConfig = toml::from_str(text).unwrap();
+        c.validate().unwrap();
+        assert_eq!(
+            (c.camera.width, c.camera.vfov_deg, c.detector.min_score),
+            (320, Some(58.0), 0.5)
+        );
+        assert!(c.camera.noise.enabled && c.robot.odometry.enabled);
+        assert_eq!(c.robot.forward_step_m, 0.25);
+    }
+
+    #[test]
+    fn unknown_nested_keys_and_bad_values_are_named() {
+        let e = toml::from_str::<SimConfig>("[camera.noise]\nsigma = 1\n").unwrap_err();
+        assert!(e.to_string().contains("sigma"), "{e}");
+        let c: SimConfig = toml::from_str("[detector]\nmin_score = 1.5\n").unwrap();
+        let e = c.validate().unwrap_err();
+        assert!(
+            e.to_string().contains("detector.min_score") && e.to_string().contains("1.5"),
+            "{e}"
+        );
+        let c = SimConfig {
+            step_period_ns: 0,
+            ..SimConfig::default()
+        };
+        assert!(c.validate().unwrap_err().to_string().contains("step_period_ns"));
     }
 }

@@ -3,7 +3,8 @@
 #![allow(clippy::unwrap_used, reason = "tests fail loudly on set-up errors")]
 
 use lookaround_sim::{
-    Action, OdometryNoiseConfig, PathFollower, Pose2, Robot, RobotConfig, Scene, SceneConfig, Sim, SimConfig,
+    Action, OdometryNoiseConfig, PathFollower, Pose2, RandomWalk, Robot, RobotConfig, Scene, SceneConfig,
+    Sim, SimConfig,
 };
 
 fn open_spot(scene: &Scene) -> Pose2 {
@@ -198,4 +199,29 @@ fn sim_observations_carry_poses_and_time() {
                 ))
                 .is_err()
     );
+}
+
+#[test]
+fn a_random_walk_is_seeded_and_leaves_the_start() {
+    let walk = |seed: u64| {
+        let mut sim = Sim::new(SimConfig {
+            scene_seed: 27,
+            ..SimConfig::default()
+        })
+        .unwrap();
+        let mut w = RandomWalk::new(seed, 0.7);
+        let mut last = None;
+        let mut collisions = 0;
+        for _ in 0..300 {
+            let out = sim.step(w.next_action(last));
+            collisions += usize::from(out.collided);
+            last = Some(out);
+        }
+        (sim.robot().pose(), collisions)
+    };
+    let (a, collisions) = walk(1);
+    assert_eq!(walk(1).0, a);
+    assert_ne!(walk(2).0, a);
+    let start = Scene::generate(27, &SceneConfig::default()).unwrap().start;
+    assert!((a.x_m - start.x_m).hypot(a.y_m - start.y_m) > 0.5 || collisions > 0);
 }
