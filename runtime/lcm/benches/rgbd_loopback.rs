@@ -9,7 +9,10 @@
 //!
 //! Without `--bench` (as `cargo test --all-targets` runs it) it does a ten-frame smoke run of the rust peer.
 
-#![allow(clippy::unwrap_used, reason = "a benchmark fails loudly; nothing here is data from outside")]
+#![allow(
+    clippy::unwrap_used,
+    reason = "a benchmark fails loudly; nothing here is data from outside"
+)]
 
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
@@ -47,7 +50,10 @@ fn percentile(sorted: &[u64], p: f64) -> f64 {
 
 fn receive(url: &str, frames: u64, publish: impl FnOnce() -> (u64, Vec<u64>)) -> Outcome {
     let lcm = Lcm::new(url).unwrap();
-    let options = SubscribeOptions { queue_capacity: 64, overflow: Overflow::DropOldest };
+    let options = SubscribeOptions {
+        queue_capacity: 64,
+        overflow: Overflow::DropOldest,
+    };
     let sub = lcm.subscribe_with(CHANNEL, options).unwrap();
     let done = Arc::new(AtomicBool::new(false));
     let consumer = {
@@ -61,11 +67,11 @@ fn receive(url: &str, frames: u64, publish: impl FnOnce() -> (u64, Vec<u64>)) ->
                         let t = now_ns();
                         let seq = u64::from_be_bytes(m.payload[0..8].try_into().unwrap());
                         let sent_ns = u64::from_be_bytes(m.payload[8..16].try_into().unwrap());
-                        if let Some(slot) = seen.get_mut(seq as usize) {
-                            if !*slot {
-                                *slot = true;
-                                latencies_ns.push(t.saturating_sub(sent_ns));
-                            }
+                        if let Some(slot) = seen.get_mut(seq as usize)
+                            && !*slot
+                        {
+                            *slot = true;
+                            latencies_ns.push(t.saturating_sub(sent_ns));
                         }
                     }
                     Err(RecvError::Timeout) if done.load(Ordering::SeqCst) => break,
@@ -117,13 +123,24 @@ fn python_publisher(url: &str, frames: u64, hz: f64) -> (u64, Vec<u64>) {
     let seconds = frames as f64 / hz;
     let mut child = Command::new(root.join(".venv/bin/python"))
         .arg(root.join("tests/transport/lcm_peer.py"))
-        .args(["bench-publish", "--url", url, "--channel", CHANNEL, "--size", &FRAME_BYTES.to_string()])
+        .args([
+            "bench-publish",
+            "--url",
+            url,
+            "--channel",
+            CHANNEL,
+            "--size",
+            &FRAME_BYTES.to_string(),
+        ])
         .args(["--hz", &hz.to_string(), "--seconds", &seconds.to_string()])
         .stdout(Stdio::piped())
         .spawn()
         .expect("cannot start tests/transport/lcm_peer.py with .venv/bin/python");
     let mut sent = 0;
-    for line in BufReader::new(child.stdout.take().unwrap()).lines().map_while(Result::ok) {
+    for line in BufReader::new(child.stdout.take().unwrap())
+        .lines()
+        .map_while(Result::ok)
+    {
         if let Some(n) = line.strip_prefix("{\"sent\": ").and_then(|s| s.strip_suffix('}')) {
             sent = n.parse().unwrap();
         }
@@ -156,7 +173,12 @@ fn report(peer: &str, hz: f64, o: &mut Outcome) {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let value = |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).cloned();
+    let value = |flag: &str| {
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
     let benching = args.iter().any(|a| a == "--bench");
     let hz: f64 = value("--hz").map_or(30.0, |v| v.parse().unwrap());
     let seconds: f64 = value("--seconds").map_or(30.0, |v| v.parse().unwrap());
@@ -164,7 +186,11 @@ fn main() {
     if let Err(e) = lookaround_lcm::check_loopback_multicast() {
         panic!("{e}");
     }
-    let frames = if benching { (hz * seconds).round() as u64 } else { 10 };
+    let frames = if benching {
+        (hz * seconds).round() as u64
+    } else {
+        10
+    };
     if peer == "rust" || peer == "both" || !benching {
         let url = "udpm://239.255.76.67:7790?ttl=0&recv_buf_size=8388608";
         let mut o = receive(url, frames, || rust_publisher(url, frames, hz));

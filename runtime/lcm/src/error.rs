@@ -27,7 +27,10 @@ pub enum LcmError {
     Io { what: &'static str, source: io::Error },
     /// A log file could not be opened.
     #[error("cannot open log {path:?}: {source}")]
-    OpenLog { path: std::path::PathBuf, source: io::Error },
+    OpenLog {
+        path: std::path::PathBuf,
+        source: io::Error,
+    },
     /// Publishing on a provider that only reads (a `file://` URL in `mode=r`).
     #[error("the {provider} provider is read-only; publish needs mode=w or mode=a")]
     ReadOnly { provider: &'static str },

@@ -29,7 +29,10 @@ pub struct LogLimits {
 
 impl Default for LogLimits {
     fn default() -> Self {
-        Self { max_channel_bytes: 999, max_data_bytes: 64 << 20 }
+        Self {
+            max_channel_bytes: 999,
+            max_data_bytes: 64 << 20,
+        }
     }
 }
 
@@ -66,11 +69,22 @@ pub enum RecordError {
 /// Parses a record header from the first [`HEADER_BYTES`] of `bytes`. Never panics.
 pub fn parse_header(bytes: &[u8], limits: &LogLimits) -> Result<EventHeader, RecordError> {
     let Some(h) = bytes.get(..HEADER_BYTES) else {
-        return Err(RecordError::Truncated { available: bytes.len() });
+        return Err(RecordError::Truncated {
+            available: bytes.len(),
+        });
     };
     let be32 = |at: usize| i32::from_be_bytes([h[at], h[at + 1], h[at + 2], h[at + 3]]);
     let be64 = |at: usize| {
-        i64::from_be_bytes([h[at], h[at + 1], h[at + 2], h[at + 3], h[at + 4], h[at + 5], h[at + 6], h[at + 7]])
+        i64::from_be_bytes([
+            h[at],
+            h[at + 1],
+            h[at + 2],
+            h[at + 3],
+            h[at + 4],
+            h[at + 5],
+            h[at + 6],
+            h[at + 7],
+        ])
     };
     let sync = be32(0) as u32;
     if sync != SYNC_WORD {
@@ -81,20 +95,40 @@ pub fn parse_header(bytes: &[u8], limits: &LogLimits) -> Result<EventHeader, Rec
     let channel_bytes = usize::try_from(channel_len)
         .ok()
         .filter(|&n| n >= 1 && n <= limits.max_channel_bytes)
-        .ok_or(RecordError::ChannelLength { value: i64::from(channel_len), max: limits.max_channel_bytes })?;
+        .ok_or(RecordError::ChannelLength {
+            value: i64::from(channel_len),
+            max: limits.max_channel_bytes,
+        })?;
     let data_bytes = usize::try_from(data_len)
         .ok()
         .filter(|&n| n <= limits.max_data_bytes)
-        .ok_or(RecordError::DataLength { value: i64::from(data_len), max: limits.max_data_bytes })?;
-    Ok(EventHeader { event_number: be64(4), timestamp_us: be64(12), channel_bytes, data_bytes })
+        .ok_or(RecordError::DataLength {
+            value: i64::from(data_len),
+            max: limits.max_data_bytes,
+        })?;
+    Ok(EventHeader {
+        event_number: be64(4),
+        timestamp_us: be64(12),
+        channel_bytes,
+        data_bytes,
+    })
 }
 
 /// The bytes of one record, ready to write.
-pub fn encode_record(event_number: i64, timestamp_us: i64, channel: &str, data: &[u8]) -> io::Result<Vec<u8>> {
+pub fn encode_record(
+    event_number: i64,
+    timestamp_us: i64,
+    channel: &str,
+    data: &[u8],
+) -> io::Result<Vec<u8>> {
     let channel_len = i32::try_from(channel.len())
         .map_err(|_| io::Error::new(io::ErrorKind::InvalidInput, "channel name longer than i32::MAX"))?;
-    let data_len = i32::try_from(data.len())
-        .map_err(|_| io::Error::new(io::ErrorKind::InvalidInput, "event data longer than i32::MAX bytes"))?;
+    let data_len = i32::try_from(data.len()).map_err(|_| {
+        io::Error::new(
+            io::ErrorKind::InvalidInput,
+            "event data longer than i32::MAX bytes",
+        )
+    })?;
     let mut out = Vec::with_capacity(HEADER_BYTES + channel.len() + data.len());
     out.extend_from_slice(&SYNC_WORD.to_be_bytes());
     out.extend_from_slice(&event_number.to_be_bytes());
@@ -154,7 +188,13 @@ impl<R: Read + Seek> LogReader<R> {
     pub fn new(mut source: R, limits: LogLimits) -> io::Result<Self> {
         let end = source.seek(SeekFrom::End(0))?;
         source.seek(SeekFrom::Start(0))?;
-        Ok(Self { inner: BufReader::with_capacity(1 << 16, source), limits, position: 0, end, stats: LogReadStats::default() })
+        Ok(Self {
+            inner: BufReader::with_capacity(1 << 16, source),
+            limits,
+            position: 0,
+            end,
+            stats: LogReadStats::default(),
+        })
     }
 
     /// Counters so far.
@@ -177,6 +217,11 @@ impl<R: Read + Seek> LogReader<R> {
                 let buf = self.inner.fill_buf()?;
                 if buf.is_empty() {
                     self.stats.skipped_bytes += seen;
+                    // The file ends inside a sync word: a record was cut as it began.
+                    let tail = seen.min(3) as u32;
+                    if (1..=tail).any(|k| window & ((1 << (8 * k)) - 1) == SYNC_WORD >> (8 * (4 - k))) {
+                        self.stats.truncated_tail = true;
+                    }
                     return Ok(None);
                 }
                 let mut found = None;
@@ -202,7 +247,9 @@ impl<R: Read + Seek> LogReader<R> {
     /// The next good event, or `None` at the end of the log.
     pub fn next_event(&mut self) -> io::Result<Option<LogEvent>> {
         loop {
-            let Some(start) = self.find_sync()? else { return Ok(None) };
+            let Some(start) = self.find_sync()? else {
+                return Ok(None);
+            };
             let mut header = [0u8; HEADER_BYTES];
             header[..4].copy_from_slice(&SYNC_WORD.to_be_bytes());
             if start + HEADER_BYTES as u64 > self.end {
@@ -213,7 +260,9 @@ impl<R: Read + Seek> LogReader<R> {
             self.inner.read_exact(&mut header[4..])?;
             self.position += (HEADER_BYTES - 4) as u64;
             let parsed = parse_header(&header, &self.limits);
-            let body_end = parsed.as_ref().map(|h| start + (HEADER_BYTES + h.channel_bytes + h.data_bytes) as u64);
+            let body_end = parsed
+                .as_ref()
+                .map(|h| start + (HEADER_BYTES + h.channel_bytes + h.data_bytes) as u64);
             let header = match (parsed, body_end) {
                 (Ok(h), Ok(body_end)) if body_end <= self.end => h,
                 (Ok(_), Ok(_)) if self.is_last_sync(start)? => {
@@ -306,7 +355,11 @@ impl LogWriter<File> {
 impl<W: Write> LogWriter<W> {
     /// Writes to any sink.
     pub fn new(inner: W) -> Self {
-        Self { inner, next_event_number: 0, written: 0 }
+        Self {
+            inner,
+            next_event_number: 0,
+            written: 0,
+        }
     }
 
     /// Appends one event and flushes it.
@@ -353,10 +406,21 @@ mod tests {
 
     #[test]
     fn round_trip() {
-        let bytes = log_of(&[(10, "A", b"one"), (20, "BB", b""), (30, "A", &[0xED, 0xA1, 0xDA, 0x01])]);
+        let bytes = log_of(&[
+            (10, "A", b"one"),
+            (20, "BB", b""),
+            (30, "A", &[0xED, 0xA1, 0xDA, 0x01]),
+        ]);
         let (events, stats) = read_all(bytes);
         assert_eq!(events.len(), 3);
-        assert_eq!((events[1].event_number, events[1].timestamp_us, events[1].channel.as_str()), (1, 20, "BB"));
+        assert_eq!(
+            (
+                events[1].event_number,
+                events[1].timestamp_us,
+                events[1].channel.as_str()
+            ),
+            (1, 20, "BB")
+        );
         assert_eq!(events[2].data, [0xED, 0xA1, 0xDA, 0x01]);
         assert_eq!(stats.corrupt_records, 0);
     }
@@ -394,14 +458,26 @@ mod tests {
 
     #[test]
     fn header_limits_are_checked() {
-        let limits = LogLimits { max_channel_bytes: 63, max_data_bytes: 100 };
+        let limits = LogLimits {
+            max_channel_bytes: 63,
+            max_data_bytes: 100,
+        };
         let ok = encode_record(0, 0, "C", &[0; 100]).unwrap();
         assert!(parse_header(&ok, &limits).is_ok());
         let big = encode_record(0, 0, "C", &[0; 101]).unwrap();
-        assert!(matches!(parse_header(&big, &limits), Err(RecordError::DataLength { value: 101, .. })));
+        assert!(matches!(
+            parse_header(&big, &limits),
+            Err(RecordError::DataLength { value: 101, .. })
+        ));
         let mut neg = ok.clone();
         neg[24..28].copy_from_slice(&(-1i32).to_be_bytes());
-        assert!(matches!(parse_header(&neg, &limits), Err(RecordError::DataLength { value: -1, .. })));
-        assert!(matches!(parse_header(&ok[..10], &limits), Err(RecordError::Truncated { available: 10 })));
+        assert!(matches!(
+            parse_header(&neg, &limits),
+            Err(RecordError::DataLength { value: -1, .. })
+        ));
+        assert!(matches!(
+            parse_header(&ok[..10], &limits),
+            Err(RecordError::Truncated { available: 10 })
+        ));
     }
 }

@@ -22,13 +22,26 @@ const SLEEP_SLICE: Duration = Duration::from_millis(50);
 
 #[derive(Debug)]
 pub(crate) enum FileProvider {
-    Reader { stats: Arc<Mutex<LogReadStats>>, stop: Arc<AtomicBool>, thread: Option<JoinHandle<()>> },
-    Writer { log: Mutex<LogWriter<std::fs::File>> },
+    Reader {
+        stats: Arc<Mutex<LogReadStats>>,
+        stop: Arc<AtomicBool>,
+        thread: Option<JoinHandle<()>>,
+    },
+    Writer {
+        log: Mutex<LogWriter<std::fs::File>>,
+    },
 }
 
 impl FileProvider {
-    pub(crate) fn open(url: &FileUrl, limits: LogLimits, dispatcher: Arc<Dispatcher>) -> Result<Self, LcmError> {
-        let open_err = |source: io::Error| LcmError::OpenLog { path: url.path.clone(), source };
+    pub(crate) fn open(
+        url: &FileUrl,
+        limits: LogLimits,
+        dispatcher: Arc<Dispatcher>,
+    ) -> Result<Self, LcmError> {
+        let open_err = |source: io::Error| LcmError::OpenLog {
+            path: url.path.clone(),
+            source,
+        };
         match url.mode {
             FileMode::Write | FileMode::Append => {
                 let log = LogWriter::create(&url.path, url.mode == FileMode::Append).map_err(open_err)?;
@@ -49,8 +62,15 @@ impl FileProvider {
                 let thread = std::thread::Builder::new()
                     .name("lcm-file-replay".to_owned())
                     .spawn(move || replay.run())
-                    .map_err(|source| LcmError::Io { what: "starting the log replay thread", source })?;
-                Ok(Self::Reader { stats, stop, thread: Some(thread) })
+                    .map_err(|source| LcmError::Io {
+                        what: "starting the log replay thread",
+                        source,
+                    })?;
+                Ok(Self::Reader {
+                    stats,
+                    stop,
+                    thread: Some(thread),
+                })
             }
         }
     }
@@ -63,7 +83,10 @@ impl FileProvider {
                 log.lock()
                     .unwrap_or_else(PoisonError::into_inner)
                     .write_event(now_us(), channel, payload)
-                    .map_err(|source| LcmError::Io { what: "writing a log event", source })
+                    .map_err(|source| LcmError::Io {
+                        what: "writing a log event",
+                        source,
+                    })
             }
         }
     }
@@ -78,7 +101,10 @@ impl FileProvider {
     pub(crate) fn events_written(&self) -> u64 {
         match self {
             Self::Reader { .. } => 0,
-            Self::Writer { log } => log.lock().unwrap_or_else(PoisonError::into_inner).events_written(),
+            Self::Writer { log } => log
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .events_written(),
         }
     }
 }
@@ -119,7 +145,10 @@ impl Replay {
             let event = self.reader.next_event();
             *self.stats.lock().unwrap_or_else(PoisonError::into_inner) = *self.reader.stats();
             let Ok(Some(event)) = event else { break };
-            if self.start_timestamp_us.is_some_and(|start| event.timestamp_us < start) {
+            if self
+                .start_timestamp_us
+                .is_some_and(|start| event.timestamp_us < start)
+            {
                 continue;
             }
             if self.speed > 0.0 {

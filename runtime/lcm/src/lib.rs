@@ -34,12 +34,12 @@ pub mod url;
 pub mod wire;
 
 use std::sync::Arc;
-use std::sync::atomic::Ordering;
 use std::sync::PoisonError;
+use std::sync::atomic::Ordering;
 
 pub use error::LcmError;
 pub use eventlog::{LogEvent, LogLimits, LogReadStats, LogReader, LogWriter};
-pub use reassembly::{DropCounts, ReassemblyConfig, Reassembler};
+pub use reassembly::{DropCounts, Reassembler, ReassemblyConfig};
 pub use subscription::{Overflow, ReceivedMessage, RecvError, SubscribeOptions, Subscription};
 pub use typed::{TypedMessage, TypedSubscription};
 pub use udpm::{RecvBuffer, check_loopback_multicast};
@@ -95,7 +95,10 @@ pub struct Stats {
 enum Provider {
     Udpm(udpm::Udpm),
     File(file::FileProvider),
-    Memq { published: std::sync::atomic::AtomicU64, bytes: std::sync::atomic::AtomicU64 },
+    Memq {
+        published: std::sync::atomic::AtomicU64,
+        bytes: std::sync::atomic::AtomicU64,
+    },
 }
 
 /// An LCM instance: one provider, any number of subscriptions. `Send + Sync`; share it with an `Arc`.
@@ -116,13 +119,24 @@ impl Lcm {
     pub fn with_config(url: &LcmUrl, config: LcmConfig) -> Result<Self, LcmError> {
         let dispatcher = Arc::new(Dispatcher::default());
         let provider = match url {
-            LcmUrl::Udpm(u) => Provider::Udpm(udpm::Udpm::open(u, config.reassembly, Arc::clone(&dispatcher))?),
-            LcmUrl::File(f) => {
-                Provider::File(file::FileProvider::open(f, config.log_limits, Arc::clone(&dispatcher))?)
+            LcmUrl::Udpm(u) => {
+                Provider::Udpm(udpm::Udpm::open(u, config.reassembly, Arc::clone(&dispatcher))?)
             }
-            LcmUrl::Memq => Provider::Memq { published: 0.into(), bytes: 0.into() },
+            LcmUrl::File(f) => Provider::File(file::FileProvider::open(
+                f,
+                config.log_limits,
+                Arc::clone(&dispatcher),
+            )?),
+            LcmUrl::Memq => Provider::Memq {
+                published: 0.into(),
+                bytes: 0.into(),
+            },
         };
-        Ok(Self { url: url.clone(), dispatcher, provider })
+        Ok(Self {
+            url: url.clone(),
+            dispatcher,
+            provider,
+        })
     }
 
     /// The URL this instance was opened with.
@@ -139,8 +153,11 @@ impl Lcm {
                 wire::check_channel(channel)?;
                 published.fetch_add(1, Ordering::Relaxed);
                 bytes.fetch_add(payload.len() as u64, Ordering::Relaxed);
-                let message =
-                    ReceivedMessage { channel: channel.into(), payload: payload.into(), recv_time_us: file::now_us() };
+                let message = ReceivedMessage {
+                    channel: channel.into(),
+                    payload: payload.into(),
+                    recv_time_us: file::now_us(),
+                };
                 self.dispatcher.dispatch(&message, false);
                 Ok(())
             }
@@ -163,7 +180,10 @@ impl Lcm {
     }
 
     /// Subscribes and decodes every message as `T`.
-    pub fn subscribe_msg<T: lcm_types::Message>(&self, pattern: &str) -> Result<TypedSubscription<T>, LcmError> {
+    pub fn subscribe_msg<T: lcm_types::Message>(
+        &self,
+        pattern: &str,
+    ) -> Result<TypedSubscription<T>, LcmError> {
         Ok(TypedSubscription::new(self.subscribe(pattern)?))
     }
 
@@ -178,7 +198,10 @@ impl Lcm {
 
     /// A snapshot of the counters.
     pub fn stats(&self) -> Stats {
-        let mut stats = Stats { queue_drops: self.dispatcher.queue_drops(), ..Stats::default() };
+        let mut stats = Stats {
+            queue_drops: self.dispatcher.queue_drops(),
+            ..Stats::default()
+        };
         match &self.provider {
             Provider::Udpm(u) => {
                 let c = u.counters();
@@ -235,10 +258,15 @@ mod tests {
         lcm.publish("A", b"1").unwrap();
         lcm.publish("C", b"2").unwrap();
         lcm.publish("B", b"3").unwrap();
-        let got: Vec<u8> = (0..2).map(|_| sub.recv_timeout(Duration::from_secs(1)).unwrap().payload[0]).collect();
+        let got: Vec<u8> = (0..2)
+            .map(|_| sub.recv_timeout(Duration::from_secs(1)).unwrap().payload[0])
+            .collect();
         assert_eq!(got, b"13");
         assert_eq!(sub.try_recv(), Err(RecvError::Timeout));
-        assert!(matches!(lcm.publish(&"x".repeat(64), b""), Err(LcmError::Encode(_))));
+        assert!(matches!(
+            lcm.publish(&"x".repeat(64), b""),
+            Err(LcmError::Encode(_))
+        ));
         assert_eq!(lcm.stats().messages_published, 3);
     }
 }

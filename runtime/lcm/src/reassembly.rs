@@ -28,7 +28,11 @@ pub struct ReassemblyConfig {
 
 impl Default for ReassemblyConfig {
     fn default() -> Self {
-        Self { max_message_bytes: 32 << 20, budget_bytes: 64 << 20, max_in_flight: 64 }
+        Self {
+            max_message_bytes: 32 << 20,
+            budget_bytes: 64 << 20,
+            max_in_flight: 64,
+        }
     }
 }
 
@@ -36,8 +40,14 @@ impl Default for ReassemblyConfig {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ConfigError {
     /// The largest message would not fit the byte budget.
-    #[error("max_message_bytes {max_message_bytes} needs a budget_bytes of at least {needed}, got {budget_bytes}")]
-    BudgetTooSmall { max_message_bytes: usize, budget_bytes: usize, needed: usize },
+    #[error(
+        "max_message_bytes {max_message_bytes} needs a budget_bytes of at least {needed}, got {budget_bytes}"
+    )]
+    BudgetTooSmall {
+        max_message_bytes: usize,
+        budget_bytes: usize,
+        needed: usize,
+    },
     /// No message could ever be in flight.
     #[error("max_in_flight must be at least 1")]
     NoBuffers,
@@ -145,7 +155,11 @@ pub struct Reassembled {
 #[derive(Debug, PartialEq, Eq)]
 pub enum Outcome<'a> {
     /// A whole LC02 message, borrowed from the datagram.
-    Short { seqno: u32, channel: &'a str, payload: &'a [u8] },
+    Short {
+        seqno: u32,
+        channel: &'a str,
+        payload: &'a [u8],
+    },
     /// The last missing fragment of a message arrived.
     Complete(Reassembled),
     /// A fragment was stored; its message is still incomplete.
@@ -244,18 +258,28 @@ impl Reassembler {
         self.stats.datagrams += 1;
         let outcome = match wire::parse_datagram(datagram) {
             Err(reason) => Outcome::Dropped(reason),
-            Ok(Datagram::Short { seqno, channel, payload }) => {
+            Ok(Datagram::Short {
+                seqno,
+                channel,
+                payload,
+            }) => {
                 if wanted(channel) {
                     self.stats.short_messages += 1;
-                    Outcome::Short { seqno, channel, payload }
+                    Outcome::Short {
+                        seqno,
+                        channel,
+                        payload,
+                    }
                 } else {
                     self.stats.not_wanted += 1;
                     Outcome::NotWanted
                 }
             }
-            Ok(Datagram::Fragment { header, channel, data }) => {
-                self.push_fragment(source, header, channel, data, wanted)
-            }
+            Ok(Datagram::Fragment {
+                header,
+                channel,
+                data,
+            }) => self.push_fragment(source, header, channel, data, wanted),
         };
         if let Outcome::Dropped(reason) = outcome {
             self.stats.drops.record(reason);
@@ -307,8 +331,13 @@ impl Reassembler {
         };
 
         let entry = &mut self.in_flight[index];
-        let State::Collecting { channel: stored_channel, payload, slots, received, bytes_received } =
-            &mut entry.state
+        let State::Collecting {
+            channel: stored_channel,
+            payload,
+            slots,
+            received,
+            bytes_received,
+        } = &mut entry.state
         else {
             return Outcome::NotWanted;
         };
@@ -344,7 +373,11 @@ impl Reassembler {
         match (coherent, channel) {
             (true, Some(channel)) => {
                 self.stats.fragmented_messages += 1;
-                Outcome::Complete(Reassembled { channel, payload, seqno: header.seqno })
+                Outcome::Complete(Reassembled {
+                    channel,
+                    payload,
+                    seqno: header.seqno,
+                })
             }
             _ => Outcome::Dropped(DropReason::Overlap),
         }
@@ -359,7 +392,12 @@ impl Reassembler {
         while self.in_flight.len() >= self.config.max_in_flight
             || self.stats.bytes_in_use + cost > self.config.budget_bytes
         {
-            let oldest = self.in_flight.iter().enumerate().min_by_key(|(_, m)| m.age).map(|(i, _)| i)?;
+            let oldest = self
+                .in_flight
+                .iter()
+                .enumerate()
+                .min_by_key(|(_, m)| m.age)
+                .map(|(i, _)| i)?;
             self.remove(oldest, Some(DropReason::EvictedIncomplete));
         }
         let n = usize::from(header.n_fragments);
@@ -426,21 +464,33 @@ mod tests {
     use crate::wire::datagrams;
 
     fn fragments(seqno: u32, channel: &str, payload: &[u8]) -> Vec<Vec<u8>> {
-        datagrams(seqno, channel, payload).unwrap().map(|d| d.to_vec()).collect()
+        datagrams(seqno, channel, payload)
+            .unwrap()
+            .map(|d| d.to_vec())
+            .collect()
     }
 
     #[test]
     fn short_and_fragmented_messages_come_out() {
         let mut r = Reassembler::new(ReassemblyConfig::default()).unwrap();
         let small = fragments(1, "A", b"hello");
-        assert_eq!(r.push(&small[0]), Outcome::Short { seqno: 1, channel: "A", payload: b"hello" });
+        assert_eq!(
+            r.push(&small[0]),
+            Outcome::Short {
+                seqno: 1,
+                channel: "A",
+                payload: b"hello"
+            }
+        );
         let big: Vec<u8> = (0..200_000u32).map(|i| i as u8).collect();
         let parts = fragments(2, "B", &big);
         assert_eq!(parts.len(), 4);
         for part in &parts[..3] {
             assert_eq!(r.push(part), Outcome::Pending);
         }
-        let Outcome::Complete(m) = r.push(&parts[3]) else { panic!("not complete") };
+        let Outcome::Complete(m) = r.push(&parts[3]) else {
+            panic!("not complete")
+        };
         assert_eq!((m.channel.as_str(), m.seqno, m.payload == big), ("B", 2, true));
         assert_eq!(r.stats().bytes_in_use, 0);
         assert_eq!(r.stats().in_flight, 0);
@@ -461,7 +511,11 @@ mod tests {
 
     #[test]
     fn duplicates_oversize_and_superseding_are_counted() {
-        let config = ReassemblyConfig { max_message_bytes: 1 << 20, budget_bytes: 4 << 20, max_in_flight: 2 };
+        let config = ReassemblyConfig {
+            max_message_bytes: 1 << 20,
+            budget_bytes: 4 << 20,
+            max_in_flight: 2,
+        };
         let mut r = Reassembler::new(config).unwrap();
         let parts = fragments(1, "D", &vec![1u8; 200_000]);
         assert_eq!(r.push(&parts[0]), Outcome::Pending);
@@ -480,18 +534,34 @@ mod tests {
         let mut r = Reassembler::new(ReassemblyConfig::default()).unwrap();
         let parts = fragments(1, "NOBODY", &vec![1u8; 200_000]);
         let mut nobody = |_: &str| false;
-        assert_eq!(r.push_from(ANY_SOURCE, &parts[0], &mut nobody), Outcome::NotWanted);
+        assert_eq!(
+            r.push_from(ANY_SOURCE, &parts[0], &mut nobody),
+            Outcome::NotWanted
+        );
         assert_eq!(r.stats().bytes_in_use, 0);
-        assert_eq!(r.push_from(ANY_SOURCE, &parts[1], &mut nobody), Outcome::NotWanted);
+        assert_eq!(
+            r.push_from(ANY_SOURCE, &parts[1], &mut nobody),
+            Outcome::NotWanted
+        );
         assert_eq!(r.stats().not_wanted, 1);
         assert_eq!(r.stats().drops.total(), 0);
     }
 
     #[test]
     fn budget_is_validated() {
-        let bad = ReassemblyConfig { max_message_bytes: 10 << 20, budget_bytes: 1 << 20, max_in_flight: 4 };
-        assert!(matches!(Reassembler::new(bad), Err(ConfigError::BudgetTooSmall { .. })));
-        let none = ReassemblyConfig { max_in_flight: 0, ..ReassemblyConfig::default() };
+        let bad = ReassemblyConfig {
+            max_message_bytes: 10 << 20,
+            budget_bytes: 1 << 20,
+            max_in_flight: 4,
+        };
+        assert!(matches!(
+            Reassembler::new(bad),
+            Err(ConfigError::BudgetTooSmall { .. })
+        ));
+        let none = ReassemblyConfig {
+            max_in_flight: 0,
+            ..ReassemblyConfig::default()
+        };
         assert!(matches!(Reassembler::new(none), Err(ConfigError::NoBuffers)));
     }
 }

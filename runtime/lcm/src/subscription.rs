@@ -33,7 +33,10 @@ pub struct SubscribeOptions {
 
 impl Default for SubscribeOptions {
     fn default() -> Self {
-        Self { queue_capacity: 30, overflow: Overflow::DropOldest }
+        Self {
+            queue_capacity: 30,
+            overflow: Overflow::DropOldest,
+        }
     }
 }
 
@@ -112,17 +115,25 @@ struct Gate {
 
 impl Dispatcher {
     /// Registers a subscription.
-    pub fn subscribe(self: &Arc<Self>, pattern: &str, options: SubscribeOptions) -> Result<Subscription, SubscribeError> {
+    pub fn subscribe(
+        self: &Arc<Self>,
+        pattern: &str,
+        options: SubscribeOptions,
+    ) -> Result<Subscription, SubscribeError> {
         if options.queue_capacity == 0 {
             return Err(SubscribeError::ZeroCapacity);
         }
-        let regex = Regex::new(&format!("^(?:{pattern})$"))
-            .map_err(|source| SubscribeError::BadPattern { pattern: pattern.to_owned(), source })?;
+        let regex = Regex::new(&format!("^(?:{pattern})$")).map_err(|source| SubscribeError::BadPattern {
+            pattern: pattern.to_owned(),
+            source,
+        })?;
         let shared = Arc::new(SubShared {
             pattern: pattern.to_owned(),
             regex,
             options,
-            queue: Mutex::new(Queue { messages: VecDeque::with_capacity(options.queue_capacity) }),
+            queue: Mutex::new(Queue {
+                messages: VecDeque::with_capacity(options.queue_capacity),
+            }),
             not_empty: Condvar::new(),
             not_full: Condvar::new(),
             dropped: AtomicU64::new(0),
@@ -132,13 +143,18 @@ impl Dispatcher {
         let mut subs = self.subscriptions.write().unwrap_or_else(PoisonError::into_inner);
         subs.retain(|s| s.strong_count() > 0);
         subs.push(Arc::downgrade(&shared));
-        Ok(Subscription { shared, dispatcher: Arc::clone(self) })
+        Ok(Subscription {
+            shared,
+            dispatcher: Arc::clone(self),
+        })
     }
 
     /// Whether any live subscription matches `channel`.
     pub fn wants(&self, channel: &str) -> bool {
         let subs = self.subscriptions.read().unwrap_or_else(PoisonError::into_inner);
-        subs.iter().filter_map(Weak::upgrade).any(|s| !s.closed.load(Ordering::Relaxed) && s.regex.is_match(channel))
+        subs.iter()
+            .filter_map(Weak::upgrade)
+            .any(|s| !s.closed.load(Ordering::Relaxed) && s.regex.is_match(channel))
     }
 
     /// Delivers to every matching subscription; `wait_for_room` makes a full queue wait instead of dropping.
@@ -146,7 +162,10 @@ impl Dispatcher {
     pub fn dispatch(&self, message: &ReceivedMessage, wait_for_room: bool) -> usize {
         let matching: Vec<Arc<SubShared>> = {
             let subs = self.subscriptions.read().unwrap_or_else(PoisonError::into_inner);
-            subs.iter().filter_map(Weak::upgrade).filter(|s| s.regex.is_match(&message.channel)).collect()
+            subs.iter()
+                .filter_map(Weak::upgrade)
+                .filter(|s| s.regex.is_match(&message.channel))
+                .collect()
         };
         let mut taken = 0;
         for sub in matching {
@@ -230,7 +249,11 @@ impl Dispatcher {
     pub fn wait_for_gate(&self) {
         let mut open = lock(&self.gate.open);
         while !*open {
-            open = self.gate.opened.wait(open).unwrap_or_else(PoisonError::into_inner);
+            open = self
+                .gate
+                .opened
+                .wait(open)
+                .unwrap_or_else(PoisonError::into_inner);
         }
     }
 }
@@ -321,7 +344,11 @@ mod tests {
     use super::*;
 
     fn message(channel: &str, byte: u8) -> ReceivedMessage {
-        ReceivedMessage { channel: channel.into(), payload: vec![byte].into(), recv_time_us: 0 }
+        ReceivedMessage {
+            channel: channel.into(),
+            payload: vec![byte].into(),
+            recv_time_us: 0,
+        }
     }
 
     #[test]
@@ -336,14 +363,33 @@ mod tests {
         assert_eq!(d.dispatch(&message("ODOM", 1), false), 1);
         assert_eq!(sub.try_recv().unwrap().channel.as_ref(), "LOOKAROUND_RGBD");
         assert_eq!(exact.try_recv().unwrap().channel.as_ref(), "ODOM");
-        assert!(matches!(d.subscribe("(", SubscribeOptions::default()), Err(SubscribeError::BadPattern { .. })));
+        assert!(matches!(
+            d.subscribe("(", SubscribeOptions::default()),
+            Err(SubscribeError::BadPattern { .. })
+        ));
     }
 
     #[test]
     fn overflow_policies_drop_and_count() {
         let d = Arc::new(Dispatcher::default());
-        let oldest = d.subscribe("C", SubscribeOptions { queue_capacity: 2, overflow: Overflow::DropOldest }).unwrap();
-        let newest = d.subscribe("C", SubscribeOptions { queue_capacity: 2, overflow: Overflow::DropNewest }).unwrap();
+        let oldest = d
+            .subscribe(
+                "C",
+                SubscribeOptions {
+                    queue_capacity: 2,
+                    overflow: Overflow::DropOldest,
+                },
+            )
+            .unwrap();
+        let newest = d
+            .subscribe(
+                "C",
+                SubscribeOptions {
+                    queue_capacity: 2,
+                    overflow: Overflow::DropNewest,
+                },
+            )
+            .unwrap();
         for byte in 0..5 {
             d.dispatch(&message("C", byte), false);
         }

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use lcm_types::{DecodeError, Message};
 
-use crate::subscription::{RecvError, ReceivedMessage, Subscription};
+use crate::subscription::{ReceivedMessage, RecvError, Subscription};
 
 /// A decoded message and where it came from.
 #[derive(Debug, Clone, PartialEq)]
@@ -31,7 +31,12 @@ pub struct TypedSubscription<T> {
 
 impl<T: Message> TypedSubscription<T> {
     pub(crate) fn new(inner: Subscription) -> Self {
-        Self { inner, decode_errors: AtomicU64::new(0), last_error: Mutex::new(None), _type: PhantomData }
+        Self {
+            inner,
+            decode_errors: AtomicU64::new(0),
+            last_error: Mutex::new(None),
+            _type: PhantomData,
+        }
     }
 
     /// The byte subscription underneath (queue drops, pattern).
@@ -46,12 +51,19 @@ impl<T: Message> TypedSubscription<T> {
 
     /// The most recent decode error, if any.
     pub fn last_decode_error(&self) -> Option<DecodeError> {
-        self.last_error.lock().unwrap_or_else(PoisonError::into_inner).clone()
+        self.last_error
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone()
     }
 
     fn decode(&self, raw: ReceivedMessage) -> Option<TypedMessage<T>> {
         match T::decode(&raw.payload) {
-            Ok(message) => Some(TypedMessage { channel: raw.channel, message, recv_time_us: raw.recv_time_us }),
+            Ok(message) => Some(TypedMessage {
+                channel: raw.channel,
+                message,
+                recv_time_us: raw.recv_time_us,
+            }),
             Err(e) => {
                 self.decode_errors.fetch_add(1, Ordering::Relaxed);
                 *self.last_error.lock().unwrap_or_else(PoisonError::into_inner) = Some(e);

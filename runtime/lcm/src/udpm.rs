@@ -15,7 +15,7 @@ use std::time::Duration;
 use socket2::{Domain, Protocol, SockAddr, Socket, Type};
 
 use crate::error::LcmError;
-use crate::reassembly::{Outcome, ReassemblyConfig, ReassemblyStats, Reassembler};
+use crate::reassembly::{Outcome, Reassembler, ReassemblyConfig, ReassemblyStats};
 use crate::subscription::{Dispatcher, ReceivedMessage};
 use crate::url::UdpmUrl;
 use crate::wire;
@@ -76,20 +76,27 @@ impl Udpm {
 
         let recv = Socket::new(Domain::IPV4, Type::DGRAM, Some(Protocol::UDP))
             .map_err(io_error("creating the udpm receive socket"))?;
-        recv.set_reuse_address(true).map_err(io_error("setting SO_REUSEADDR"))?;
-        recv.set_reuse_port(true).map_err(io_error("setting SO_REUSEPORT"))?;
+        recv.set_reuse_address(true)
+            .map_err(io_error("setting SO_REUSEADDR"))?;
+        recv.set_reuse_port(true)
+            .map_err(io_error("setting SO_REUSEPORT"))?;
         let recv_buffer = set_recv_buffer(&recv, url.recv_buf_size_bytes)?;
         recv.bind(&SocketAddr::V4(SocketAddrV4::new(url.group, url.port)).into())
             .map_err(io_error("binding the udpm receive socket to the group's port"))?;
         recv.join_multicast_v4(&url.group, &Ipv4Addr::UNSPECIFIED)
-            .map_err(io_error("joining the multicast group (is there a route for 224.0.0.0/4?)"))?;
-        recv.set_read_timeout(Some(STOP_POLL)).map_err(io_error("setting the receive timeout"))?;
+            .map_err(io_error(
+                "joining the multicast group (is there a route for 224.0.0.0/4?)",
+            ))?;
+        recv.set_read_timeout(Some(STOP_POLL))
+            .map_err(io_error("setting the receive timeout"))?;
         let recv: UdpSocket = recv.into();
 
         let send = Socket::new(Domain::IPV4, Type::DGRAM, Some(Protocol::UDP))
             .map_err(io_error("creating the udpm send socket"))?;
-        send.set_multicast_ttl_v4(u32::from(url.ttl)).map_err(io_error("setting IP_MULTICAST_TTL"))?;
-        send.set_multicast_loop_v4(true).map_err(io_error("setting IP_MULTICAST_LOOP"))?;
+        send.set_multicast_ttl_v4(u32::from(url.ttl))
+            .map_err(io_error("setting IP_MULTICAST_TTL"))?;
+        send.set_multicast_loop_v4(true)
+            .map_err(io_error("setting IP_MULTICAST_LOOP"))?;
 
         let counters = Arc::new(Counters::default());
         let stop = Arc::new(AtomicBool::new(false));
@@ -102,7 +109,10 @@ impl Udpm {
                 .map_err(io_error("starting the udpm receive thread"))?
         };
         Ok(Self {
-            sender: Mutex::new(Sender { socket: send, seqno: 0 }),
+            sender: Mutex::new(Sender {
+                socket: send,
+                seqno: 0,
+            }),
             destination: SocketAddr::V4(group).into(),
             counters,
             recv_buffer,
@@ -118,7 +128,12 @@ impl Udpm {
         let mut sent = 0u64;
         for part in datagrams {
             let nul = [0u8];
-            let mut slices = [io::IoSlice::new(part.header()), io::IoSlice::new(&[]), io::IoSlice::new(&[]), io::IoSlice::new(part.data)];
+            let mut slices = [
+                io::IoSlice::new(part.header()),
+                io::IoSlice::new(&[]),
+                io::IoSlice::new(&[]),
+                io::IoSlice::new(part.data),
+            ];
             if part.has_channel() {
                 slices[1] = io::IoSlice::new(part.channel);
                 slices[2] = io::IoSlice::new(&nul);
@@ -130,7 +145,10 @@ impl Udpm {
             if written != part.len() {
                 return Err(LcmError::Io {
                     what: "sending a udpm datagram",
-                    source: io::Error::new(io::ErrorKind::WriteZero, format!("{written} of {} bytes sent", part.len())),
+                    source: io::Error::new(
+                        io::ErrorKind::WriteZero,
+                        format!("{written} of {} bytes sent", part.len()),
+                    ),
                 });
             }
             sent += 1;
@@ -139,7 +157,9 @@ impl Udpm {
         drop(sender);
         self.counters.messages_published.fetch_add(1, Ordering::Relaxed);
         self.counters.datagrams_sent.fetch_add(sent, Ordering::Relaxed);
-        self.counters.bytes_published.fetch_add(payload.len() as u64, Ordering::Relaxed);
+        self.counters
+            .bytes_published
+            .fetch_add(payload.len() as u64, Ordering::Relaxed);
         Ok(())
     }
 
@@ -165,9 +185,15 @@ impl Drop for Udpm {
 fn set_recv_buffer(socket: &Socket, requested: Option<usize>) -> Result<RecvBuffer, LcmError> {
     let Some(requested_bytes) = requested else {
         let granted_bytes = socket.recv_buffer_size().map_err(io_error("reading SO_RCVBUF"))?;
-        return Ok(RecvBuffer { requested_bytes: 0, granted_bytes, forced: false });
+        return Ok(RecvBuffer {
+            requested_bytes: 0,
+            granted_bytes,
+            forced: false,
+        });
     };
-    socket.set_recv_buffer_size(requested_bytes).map_err(io_error("setting SO_RCVBUF"))?;
+    socket
+        .set_recv_buffer_size(requested_bytes)
+        .map_err(io_error("setting SO_RCVBUF"))?;
     let mut granted_bytes = socket.recv_buffer_size().map_err(io_error("reading SO_RCVBUF"))?;
     let mut forced = false;
     if granted_bytes < requested_bytes {
@@ -178,7 +204,11 @@ fn set_recv_buffer(socket: &Socket, requested: Option<usize>) -> Result<RecvBuff
             granted_bytes = socket.recv_buffer_size().map_err(io_error("reading SO_RCVBUF"))?;
         }
     }
-    Ok(RecvBuffer { requested_bytes, granted_bytes, forced })
+    Ok(RecvBuffer {
+        requested_bytes,
+        granted_bytes,
+        forced,
+    })
 }
 
 fn now_us() -> i64 {
@@ -199,7 +229,12 @@ fn receive_loop(
     while !stop.load(Ordering::Relaxed) {
         let (len, source) = match socket.recv_from(&mut buf) {
             Ok(got) => got,
-            Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut | io::ErrorKind::Interrupted) => {
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut | io::ErrorKind::Interrupted
+                ) =>
+            {
                 continue;
             }
             Err(_) => {
@@ -210,12 +245,16 @@ fn receive_loop(
         let recv_time_us = now_us();
         let mut wanted = |channel: &str| dispatcher.wants(channel);
         let message = match reassembler.push_from(source, &buf[..len], &mut wanted) {
-            Outcome::Short { channel, payload, .. } => {
-                Some(ReceivedMessage { channel: channel.into(), payload: payload.into(), recv_time_us })
-            }
-            Outcome::Complete(m) => {
-                Some(ReceivedMessage { channel: m.channel.into(), payload: m.payload.into(), recv_time_us })
-            }
+            Outcome::Short { channel, payload, .. } => Some(ReceivedMessage {
+                channel: channel.into(),
+                payload: payload.into(),
+                recv_time_us,
+            }),
+            Outcome::Complete(m) => Some(ReceivedMessage {
+                channel: m.channel.into(),
+                payload: m.payload.into(),
+                recv_time_us,
+            }),
             Outcome::Pending | Outcome::NotWanted | Outcome::Dropped(_) => None,
         };
         *counters.reassembly.lock().unwrap_or_else(PoisonError::into_inner) = *reassembler.stats();
@@ -241,13 +280,18 @@ pub fn check_loopback_multicast() -> Result<(), LoopbackSetupError> {
     let flags = std::fs::read_to_string("/sys/class/net/lo/flags").map_err(|e| LoopbackSetupError {
         problem: format!("cannot read /sys/class/net/lo/flags ({e})"),
     })?;
-    let flags = u32::from_str_radix(flags.trim().trim_start_matches("0x"), 16)
-        .map_err(|_| LoopbackSetupError { problem: format!("unreadable lo flags {:?}", flags.trim()) })?;
+    let flags =
+        u32::from_str_radix(flags.trim().trim_start_matches("0x"), 16).map_err(|_| LoopbackSetupError {
+            problem: format!("unreadable lo flags {:?}", flags.trim()),
+        })?;
     if flags & IFF_MULTICAST == 0 {
-        return Err(LoopbackSetupError { problem: "interface lo has no MULTICAST flag".to_owned() });
+        return Err(LoopbackSetupError {
+            problem: "interface lo has no MULTICAST flag".to_owned(),
+        });
     }
-    let routes = std::fs::read_to_string("/proc/net/route")
-        .map_err(|e| LoopbackSetupError { problem: format!("cannot read /proc/net/route ({e})") })?;
+    let routes = std::fs::read_to_string("/proc/net/route").map_err(|e| LoopbackSetupError {
+        problem: format!("cannot read /proc/net/route ({e})"),
+    })?;
     // Columns: Iface Destination Gateway Flags RefCnt Use Metric Mask ...; addresses in host-order hex.
     let group = u32::from(Ipv4Addr::new(239, 255, 76, 67)).swap_bytes();
     let routed_to_lo = routes.lines().skip(1).any(|line| {
@@ -259,7 +303,9 @@ pub fn check_loopback_multicast() -> Result<(), LoopbackSetupError> {
         }
     });
     if !routed_to_lo {
-        return Err(LoopbackSetupError { problem: "no route sends 224.0.0.0/4 to lo".to_owned() });
+        return Err(LoopbackSetupError {
+            problem: "no route sends 224.0.0.0/4 to lo".to_owned(),
+        });
     }
     Ok(())
 }

@@ -41,7 +41,12 @@ pub struct UdpmUrl {
 
 impl Default for UdpmUrl {
     fn default() -> Self {
-        Self { group: DEFAULT_GROUP, port: DEFAULT_PORT, ttl: 0, recv_buf_size_bytes: None }
+        Self {
+            group: DEFAULT_GROUP,
+            port: DEFAULT_PORT,
+            ttl: 0,
+            recv_buf_size_bytes: None,
+        }
     }
 }
 
@@ -86,13 +91,21 @@ pub enum UrlError {
     MissingPath { url: String },
     /// An option the provider does not know.
     #[error("unknown option {key:?} for the {provider} provider: expected one of {allowed}")]
-    UnknownOption { provider: &'static str, key: String, allowed: &'static str },
+    UnknownOption {
+        provider: &'static str,
+        key: String,
+        allowed: &'static str,
+    },
     /// An option given twice.
     #[error("option {key:?} given twice")]
     DuplicateOption { key: String },
     /// An option whose value does not parse or is out of range.
     #[error("bad value {value:?} for option {key:?}: expected {expected}")]
-    BadValue { key: String, value: String, expected: &'static str },
+    BadValue {
+        key: String,
+        value: String,
+        expected: &'static str,
+    },
 }
 
 /// The URL LCM would use for `url`: itself, or `LCM_DEFAULT_URL` when empty, or [`DEFAULT_URL`].
@@ -113,8 +126,9 @@ impl LcmUrl {
     /// Parses `url`; an empty string means `LCM_DEFAULT_URL`, then [`DEFAULT_URL`], as in LCM.
     pub fn parse(url: &str) -> Result<Self, UrlError> {
         let url = resolve(url);
-        let (provider, rest) =
-            url.split_once("://").ok_or_else(|| UrlError::MissingProvider { url: url.clone() })?;
+        let (provider, rest) = url
+            .split_once("://")
+            .ok_or_else(|| UrlError::MissingProvider { url: url.clone() })?;
         let (network, query) = rest.split_once('?').unwrap_or((rest, ""));
         let options = parse_options(query)?;
         match provider {
@@ -124,7 +138,10 @@ impl LcmUrl {
                 reject_unknown("memq", &options, &[], "no options")?;
                 Ok(LcmUrl::Memq)
             }
-            other => Err(UrlError::UnknownProvider { url: url.clone(), provider: other.to_owned() }),
+            other => Err(UrlError::UnknownProvider {
+                url: url.clone(),
+                provider: other.to_owned(),
+            }),
         }
     }
 }
@@ -152,7 +169,11 @@ fn reject_unknown(
     allowed: &'static str,
 ) -> Result<(), UrlError> {
     match options.iter().find(|(k, _)| !known.contains(&k.as_str())) {
-        Some((key, _)) => Err(UrlError::UnknownOption { provider, key: key.clone(), allowed }),
+        Some((key, _)) => Err(UrlError::UnknownOption {
+            provider,
+            key: key.clone(),
+            allowed,
+        }),
         None => Ok(()),
     }
 }
@@ -162,11 +183,20 @@ fn option<'a>(options: &'a [(String, String)], key: &str) -> Option<&'a str> {
 }
 
 fn bad(key: &str, value: &str, expected: &'static str) -> UrlError {
-    UrlError::BadValue { key: key.to_owned(), value: value.to_owned(), expected }
+    UrlError::BadValue {
+        key: key.to_owned(),
+        value: value.to_owned(),
+        expected,
+    }
 }
 
 fn parse_udpm(network: &str, options: &[(String, String)]) -> Result<UdpmUrl, UrlError> {
-    reject_unknown("udpm", options, &["ttl", "recv_buf_size", "transmit_only"], "ttl, recv_buf_size")?;
+    reject_unknown(
+        "udpm",
+        options,
+        &["ttl", "recv_buf_size", "transmit_only"],
+        "ttl, recv_buf_size",
+    )?;
     let mut url = UdpmUrl::default();
     if !network.is_empty() {
         let (addr, port) = match network.split_once(':') {
@@ -191,10 +221,14 @@ fn parse_udpm(network: &str, options: &[(String, String)]) -> Result<UdpmUrl, Ur
         }
     }
     if let Some(ttl) = option(options, "ttl") {
-        url.ttl = ttl.parse().map_err(|_| bad("ttl", ttl, "an integer in 0..=255"))?;
+        url.ttl = ttl
+            .parse()
+            .map_err(|_| bad("ttl", ttl, "an integer in 0..=255"))?;
     }
     if let Some(size) = option(options, "recv_buf_size") {
-        let bytes: usize = size.parse().map_err(|_| bad("recv_buf_size", size, "a byte count"))?;
+        let bytes: usize = size
+            .parse()
+            .map_err(|_| bad("recv_buf_size", size, "a byte count"))?;
         if bytes == 0 || bytes > i32::MAX as usize {
             return Err(bad("recv_buf_size", size, "a byte count in 1..=2147483647"));
         }
@@ -205,7 +239,12 @@ fn parse_udpm(network: &str, options: &[(String, String)]) -> Result<UdpmUrl, Ur
 }
 
 fn parse_file(url: &str, network: &str, options: &[(String, String)]) -> Result<FileUrl, UrlError> {
-    reject_unknown("file", options, &["mode", "speed", "start_timestamp"], "mode, speed, start_timestamp")?;
+    reject_unknown(
+        "file",
+        options,
+        &["mode", "speed", "start_timestamp"],
+        "mode, speed, start_timestamp",
+    )?;
     if network.is_empty() {
         return Err(UrlError::MissingPath { url: url.to_owned() });
     }
@@ -224,9 +263,17 @@ fn parse_file(url: &str, network: &str, options: &[(String, String)]) -> Result<
     };
     let start_timestamp_us = match option(options, "start_timestamp") {
         None => None,
-        Some(s) => Some(s.parse().map_err(|_| bad("start_timestamp", s, "an integer in µs"))?),
+        Some(s) => Some(
+            s.parse()
+                .map_err(|_| bad("start_timestamp", s, "an integer in µs"))?,
+        ),
     };
-    Ok(FileUrl { path: PathBuf::from(network), mode, speed, start_timestamp_us })
+    Ok(FileUrl {
+        path: PathBuf::from(network),
+        mode,
+        speed,
+        start_timestamp_us,
+    })
 }
 
 #[cfg(test)]
@@ -253,31 +300,76 @@ mod tests {
                 recv_buf_size_bytes: Some(8_388_608)
             })
         );
-        assert_eq!(LcmUrl::parse("udpm://").unwrap(), LcmUrl::Udpm(UdpmUrl::default()));
+        assert_eq!(
+            LcmUrl::parse("udpm://").unwrap(),
+            LcmUrl::Udpm(UdpmUrl::default())
+        );
         let no_port = LcmUrl::parse("udpm://239.1.2.3").unwrap();
-        assert_eq!(no_port, LcmUrl::Udpm(UdpmUrl { group: Ipv4Addr::new(239, 1, 2, 3), ..UdpmUrl::default() }));
+        assert_eq!(
+            no_port,
+            LcmUrl::Udpm(UdpmUrl {
+                group: Ipv4Addr::new(239, 1, 2, 3),
+                ..UdpmUrl::default()
+            })
+        );
     }
 
     #[test]
     fn unknown_option_is_named() {
         let err = LcmUrl::parse("udpm://239.255.76.67:7667?recv_buf=1").unwrap_err();
-        assert!(matches!(&err, UrlError::UnknownOption { key, .. } if key == "recv_buf"), "{err}");
+        assert!(
+            matches!(&err, UrlError::UnknownOption { key, .. } if key == "recv_buf"),
+            "{err}"
+        );
         assert!(err.to_string().contains("recv_buf"));
     }
 
     #[test]
     fn bad_values_are_errors() {
-        assert!(matches!(LcmUrl::parse("udpm://?ttl=300"), Err(UrlError::BadValue { .. })));
-        assert!(matches!(LcmUrl::parse("udpm://?recv_buf_size=-1"), Err(UrlError::BadValue { .. })));
-        assert!(matches!(LcmUrl::parse("udpm://10.0.0.1:7667"), Err(UrlError::BadNetwork { .. })));
-        assert!(matches!(LcmUrl::parse("udpm://239.1.1.1:99999"), Err(UrlError::BadNetwork { .. })));
-        assert!(matches!(LcmUrl::parse("tcpq://x"), Err(UrlError::UnknownProvider { .. })));
-        assert!(matches!(LcmUrl::parse("239.255.76.67"), Err(UrlError::MissingProvider { .. })));
-        assert!(matches!(LcmUrl::parse("udpm://?ttl=0&ttl=1"), Err(UrlError::DuplicateOption { .. })));
-        assert!(matches!(LcmUrl::parse("file:///x?mode=rw"), Err(UrlError::BadValue { .. })));
-        assert!(matches!(LcmUrl::parse("file:///x?speed=-1"), Err(UrlError::BadValue { .. })));
-        assert!(matches!(LcmUrl::parse("file://?mode=r"), Err(UrlError::MissingPath { .. })));
-        assert!(matches!(LcmUrl::parse("memq://?a=b"), Err(UrlError::UnknownOption { .. })));
+        assert!(matches!(
+            LcmUrl::parse("udpm://?ttl=300"),
+            Err(UrlError::BadValue { .. })
+        ));
+        assert!(matches!(
+            LcmUrl::parse("udpm://?recv_buf_size=-1"),
+            Err(UrlError::BadValue { .. })
+        ));
+        assert!(matches!(
+            LcmUrl::parse("udpm://10.0.0.1:7667"),
+            Err(UrlError::BadNetwork { .. })
+        ));
+        assert!(matches!(
+            LcmUrl::parse("udpm://239.1.1.1:99999"),
+            Err(UrlError::BadNetwork { .. })
+        ));
+        assert!(matches!(
+            LcmUrl::parse("tcpq://x"),
+            Err(UrlError::UnknownProvider { .. })
+        ));
+        assert!(matches!(
+            LcmUrl::parse("239.255.76.67"),
+            Err(UrlError::MissingProvider { .. })
+        ));
+        assert!(matches!(
+            LcmUrl::parse("udpm://?ttl=0&ttl=1"),
+            Err(UrlError::DuplicateOption { .. })
+        ));
+        assert!(matches!(
+            LcmUrl::parse("file:///x?mode=rw"),
+            Err(UrlError::BadValue { .. })
+        ));
+        assert!(matches!(
+            LcmUrl::parse("file:///x?speed=-1"),
+            Err(UrlError::BadValue { .. })
+        ));
+        assert!(matches!(
+            LcmUrl::parse("file://?mode=r"),
+            Err(UrlError::MissingPath { .. })
+        ));
+        assert!(matches!(
+            LcmUrl::parse("memq://?a=b"),
+            Err(UrlError::UnknownOption { .. })
+        ));
     }
 
     #[test]

@@ -47,10 +47,15 @@ pub enum EncodeError {
 /// Checks a channel name against LCM's rules (1..=63 bytes, no NUL).
 pub fn check_channel(channel: &str) -> Result<(), EncodeError> {
     if channel.len() > MAX_CHANNEL_BYTES {
-        return Err(EncodeError::ChannelTooLong { channel: channel.to_owned(), len: channel.len() });
+        return Err(EncodeError::ChannelTooLong {
+            channel: channel.to_owned(),
+            len: channel.len(),
+        });
     }
     if channel.is_empty() || channel.as_bytes().contains(&0) {
-        return Err(EncodeError::BadChannel { channel: channel.to_owned() });
+        return Err(EncodeError::BadChannel {
+            channel: channel.to_owned(),
+        });
     }
     Ok(())
 }
@@ -128,11 +133,25 @@ impl Datagrams<'_> {
 pub fn datagrams<'a>(seqno: u32, channel: &'a str, payload: &'a [u8]) -> Result<Datagrams<'a>, EncodeError> {
     check_channel(channel)?;
     let body = channel.len() + 1 + payload.len();
-    let n_fragments = if body <= SHORT_MESSAGE_MAX_BYTES { 0 } else { body.div_ceil(FRAGMENT_MAX_BYTES) };
+    let n_fragments = if body <= SHORT_MESSAGE_MAX_BYTES {
+        0
+    } else {
+        body.div_ceil(FRAGMENT_MAX_BYTES)
+    };
     if n_fragments > MAX_FRAGMENTS || u32::try_from(payload.len()).is_err() {
-        return Err(EncodeError::PayloadTooLarge { channel: channel.to_owned(), payload_bytes: payload.len() });
+        return Err(EncodeError::PayloadTooLarge {
+            channel: channel.to_owned(),
+            payload_bytes: payload.len(),
+        });
     }
-    Ok(Datagrams { seqno, channel: channel.as_bytes(), payload, n_fragments, next_fragment: 0, offset: 0 })
+    Ok(Datagrams {
+        seqno,
+        channel: channel.as_bytes(),
+        payload,
+        n_fragments,
+        next_fragment: 0,
+        offset: 0,
+    })
 }
 
 impl<'a> Iterator for Datagrams<'a> {
@@ -175,7 +194,12 @@ impl<'a> Iterator for Datagrams<'a> {
         header[18..20].copy_from_slice(&(self.n_fragments as u16).to_be_bytes());
         self.offset += len;
         self.next_fragment += 1;
-        Some(DatagramParts { header, header_len: LONG_HEADER_BYTES, channel, data })
+        Some(DatagramParts {
+            header,
+            header_len: LONG_HEADER_BYTES,
+            channel,
+            data,
+        })
     }
 }
 
@@ -198,9 +222,17 @@ pub struct FragmentHeader {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Datagram<'a> {
     /// A whole LC02 message.
-    Short { seqno: u32, channel: &'a str, payload: &'a [u8] },
+    Short {
+        seqno: u32,
+        channel: &'a str,
+        payload: &'a [u8],
+    },
     /// One LC03 fragment; `channel` is present in fragment 0 only.
-    Fragment { header: FragmentHeader, channel: Option<&'a str>, data: &'a [u8] },
+    Fragment {
+        header: FragmentHeader,
+        channel: Option<&'a str>,
+        data: &'a [u8],
+    },
 }
 
 /// Why a datagram was not accepted as (part of) a message.
@@ -235,7 +267,9 @@ pub enum DropReason {
 /// Parses a datagram's header and channel; never panics, never allocates.
 pub fn parse_datagram(bytes: &[u8]) -> Result<Datagram<'_>, DropReason> {
     let word = |at: usize| -> Option<u32> {
-        bytes.get(at..at + 4).map(|b| u32::from_be_bytes([b[0], b[1], b[2], b[3]]))
+        bytes
+            .get(at..at + 4)
+            .map(|b| u32::from_be_bytes([b[0], b[1], b[2], b[3]]))
     };
     let half = |at: usize| -> Option<u16> { bytes.get(at..at + 2).map(|b| u16::from_be_bytes([b[0], b[1]])) };
     let magic = word(0).ok_or(DropReason::ShortPacket)?;
@@ -243,21 +277,44 @@ pub fn parse_datagram(bytes: &[u8]) -> Result<Datagram<'_>, DropReason> {
         MAGIC_SHORT => {
             let seqno = word(4).ok_or(DropReason::ShortPacket)?;
             let (channel, payload) = split_channel(&bytes[SHORT_HEADER_BYTES..])?;
-            Ok(Datagram::Short { seqno, channel, payload })
+            Ok(Datagram::Short {
+                seqno,
+                channel,
+                payload,
+            })
         }
         MAGIC_LONG => {
-            let (Some(seqno), Some(payload_size), Some(fragment_offset), Some(fragment_no), Some(n_fragments)) =
-                (word(4), word(8), word(12), half(16), half(18))
+            let (
+                Some(seqno),
+                Some(payload_size),
+                Some(fragment_offset),
+                Some(fragment_no),
+                Some(n_fragments),
+            ) = (word(4), word(8), word(12), half(16), half(18))
             else {
                 return Err(DropReason::ShortPacket);
             };
-            let header = FragmentHeader { seqno, payload_size, fragment_offset, fragment_no, n_fragments };
+            let header = FragmentHeader {
+                seqno,
+                payload_size,
+                fragment_offset,
+                fragment_no,
+                n_fragments,
+            };
             let rest = &bytes[LONG_HEADER_BYTES..];
             if fragment_no == 0 {
                 let (channel, data) = split_channel(rest)?;
-                Ok(Datagram::Fragment { header, channel: Some(channel), data })
+                Ok(Datagram::Fragment {
+                    header,
+                    channel: Some(channel),
+                    data,
+                })
             } else {
-                Ok(Datagram::Fragment { header, channel: None, data: rest })
+                Ok(Datagram::Fragment {
+                    header,
+                    channel: None,
+                    data: rest,
+                })
             }
         }
         _ => Err(DropReason::BadMagic),
@@ -289,10 +346,19 @@ mod tests {
         assert!(!d.is_fragmented());
         let only = d.next().unwrap().to_vec();
         assert!(d.next().is_none());
-        assert_eq!(only, [0x4c, 0x43, 0x30, 0x32, 0, 0, 0, 7, b'C', b'H', 0, b'a', b'b', b'c']);
+        assert_eq!(
+            only,
+            [
+                0x4c, 0x43, 0x30, 0x32, 0, 0, 0, 7, b'C', b'H', 0, b'a', b'b', b'c'
+            ]
+        );
         assert_eq!(
             parse_datagram(&only).unwrap(),
-            Datagram::Short { seqno: 7, channel: "CH", payload: b"abc" }
+            Datagram::Short {
+                seqno: 7,
+                channel: "CH",
+                payload: b"abc"
+            }
         );
     }
 
@@ -321,7 +387,12 @@ mod tests {
         for (i, part) in d.enumerate() {
             let bytes = part.to_vec();
             assert!(bytes.len() <= MAX_DATAGRAM_BYTES);
-            let Datagram::Fragment { header, channel, data } = parse_datagram(&bytes).unwrap() else {
+            let Datagram::Fragment {
+                header,
+                channel,
+                data,
+            } = parse_datagram(&bytes).unwrap()
+            else {
                 panic!("fragment {i} is not LC03");
             };
             assert_eq!(header.fragment_no as usize, i);
@@ -338,21 +409,39 @@ mod tests {
     #[test]
     fn bad_channels_are_refused() {
         let long = "x".repeat(64);
-        assert!(matches!(datagrams(0, &long, b""), Err(EncodeError::ChannelTooLong { len: 64, .. })));
+        assert!(matches!(
+            datagrams(0, &long, b""),
+            Err(EncodeError::ChannelTooLong { len: 64, .. })
+        ));
         assert!(datagrams(0, &"x".repeat(63), b"").is_ok());
-        assert!(matches!(datagrams(0, "", b""), Err(EncodeError::BadChannel { .. })));
-        assert!(matches!(datagrams(0, "a\0b", b""), Err(EncodeError::BadChannel { .. })));
+        assert!(matches!(
+            datagrams(0, "", b""),
+            Err(EncodeError::BadChannel { .. })
+        ));
+        assert!(matches!(
+            datagrams(0, "a\0b", b""),
+            Err(EncodeError::BadChannel { .. })
+        ));
     }
 
     #[test]
     fn hostile_headers_are_classified() {
         assert_eq!(parse_datagram(b"LC0"), Err(DropReason::ShortPacket));
         assert_eq!(parse_datagram(b"XXXXabcd"), Err(DropReason::BadMagic));
-        assert_eq!(parse_datagram(b"LC02\0\0\0\x01CH"), Err(DropReason::ChannelUnterminated));
+        assert_eq!(
+            parse_datagram(b"LC02\0\0\0\x01CH"),
+            Err(DropReason::ChannelUnterminated)
+        );
         let mut long = b"LC02\0\0\0\x01".to_vec();
         long.extend(std::iter::repeat_n(b'a', 70));
         assert_eq!(parse_datagram(&long), Err(DropReason::ChannelTooLong));
-        assert_eq!(parse_datagram(b"LC02\0\0\0\x01\xff\0"), Err(DropReason::ChannelNotUtf8));
-        assert_eq!(parse_datagram(b"LC03\0\0\0\x01\0\0\0\x10"), Err(DropReason::ShortPacket));
+        assert_eq!(
+            parse_datagram(b"LC02\0\0\0\x01\xff\0"),
+            Err(DropReason::ChannelNotUtf8)
+        );
+        assert_eq!(
+            parse_datagram(b"LC03\0\0\0\x01\0\0\0\x10"),
+            Err(DropReason::ShortPacket)
+        );
     }
 }

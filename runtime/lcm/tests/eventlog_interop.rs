@@ -8,7 +8,9 @@ mod common;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use common::{Peer, RGBD_BYTES, crc32, parse_report, pattern, require_loopback_multicast, test_url, lcm_tool};
+use common::{
+    Peer, RGBD_BYTES, crc32, lcm_tool, parse_report, pattern, require_loopback_multicast, test_url,
+};
 use lookaround_lcm::{Lcm, LogLimits, LogReader, RecvError};
 
 fn temp_dir(name: &str) -> std::path::PathBuf {
@@ -33,13 +35,19 @@ fn log_from_lcm_logger_replays_through_file_provider() {
     let lcm = Lcm::new(&url).unwrap();
 
     let mut command = Command::new(lcm_tool("lcm-logger"));
-    command.arg(format!("--lcm-url={url}")).args(["--channel", "LOGTEST_.*", "--flush-interval=50", "-f", "-q"]).arg(&log_path);
+    command
+        .arg(format!("--lcm-url={url}"))
+        .args(["--channel", "LOGTEST_.*", "--flush-interval=50", "-f", "-q"])
+        .arg(&log_path);
     let _logger = Peer::spawn("lcm-logger", command);
 
     // Publish a marker until the logger has demonstrably subscribed (it shows in its flushed log).
     let ready_by = Instant::now() + Duration::from_secs(15);
     while !events_in(&log_path).iter().any(|e| e.channel == "LOGTEST_WARMUP") {
-        assert!(Instant::now() < ready_by, "lcm-logger never logged the warm-up message");
+        assert!(
+            Instant::now() < ready_by,
+            "lcm-logger never logged the warm-up message"
+        );
         lcm.publish("LOGTEST_WARMUP", b"w").unwrap();
         std::thread::sleep(Duration::from_millis(100));
     }
@@ -54,7 +62,10 @@ fn log_from_lcm_logger_replays_through_file_provider() {
         if logged(&events, "LOGTEST_SMALL", &small) && logged(&events, "LOGTEST_BIG", &big) {
             break;
         }
-        assert!(Instant::now() < done_by, "lcm-logger did not log both test messages");
+        assert!(
+            Instant::now() < done_by,
+            "lcm-logger did not log both test messages"
+        );
         lcm.publish("LOGTEST_SMALL", &small).unwrap();
         lcm.publish("LOGTEST_BIG", &big).unwrap();
         std::thread::sleep(Duration::from_millis(300));
@@ -102,12 +113,20 @@ fn log_we_write_is_read_by_python_eventlog() {
     }
     let mut reader = Peer::python(&["log-read", log_path.to_str().unwrap()]);
     for (i, (channel, data)) in payloads.iter().enumerate() {
-        let line = reader.line(Duration::from_secs(15)).unwrap_or_else(|| panic!("EventLog stopped after {i} events"));
+        let line = reader
+            .line(Duration::from_secs(15))
+            .unwrap_or_else(|| panic!("EventLog stopped after {i} events"));
         let r = parse_report(&line).unwrap();
-        assert_eq!((r.channel.as_str(), r.size, r.crc32), (channel.as_str(), data.len(), crc32(data)));
+        assert_eq!(
+            (r.channel.as_str(), r.size, r.crc32),
+            (channel.as_str(), data.len(), crc32(data))
+        );
         assert!(line.contains(&format!("\"eventnum\": {i}")), "{line}");
     }
-    assert!(reader.wait_success(Duration::from_secs(15)), "lcm.EventLog failed on our log");
+    assert!(
+        reader.wait_success(Duration::from_secs(15)),
+        "lcm.EventLog failed on our log"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -117,9 +136,15 @@ fn read_only_log_refuses_publish() {
     let log_path = dir.join("empty.lcmlog");
     std::fs::write(&log_path, b"").unwrap();
     let lcm = Lcm::new(&format!("file://{}", log_path.display())).unwrap();
-    assert!(matches!(lcm.publish("A", b""), Err(lookaround_lcm::LcmError::ReadOnly { .. })));
+    assert!(matches!(
+        lcm.publish("A", b""),
+        Err(lookaround_lcm::LcmError::ReadOnly { .. })
+    ));
     let sub = lcm.subscribe(".*").unwrap();
-    assert_eq!(sub.recv_timeout(Duration::from_secs(10)).unwrap_err(), RecvError::Ended);
+    assert_eq!(
+        sub.recv_timeout(Duration::from_secs(10)).unwrap_err(),
+        RecvError::Ended
+    );
     let missing = Lcm::new(&format!("file://{}/nope.lcmlog", dir.display())).unwrap_err();
     assert!(missing.to_string().contains("nope.lcmlog"), "{missing}");
     std::fs::remove_dir_all(&dir).unwrap();

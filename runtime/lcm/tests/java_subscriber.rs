@@ -14,7 +14,11 @@ use lookaround_lcm::Lcm;
 
 fn lcm_jar() -> std::path::PathBuf {
     let jar = repo_root().join(".venv/lib/python3.11/site-packages/share/java/lcm.jar");
-    assert!(jar.exists(), "{} is missing: the pip package lcm==1.5.3 ships it", jar.display());
+    assert!(
+        jar.exists(),
+        "{} is missing: the pip package lcm==1.5.3 ships it",
+        jar.display()
+    );
     jar
 }
 
@@ -44,21 +48,36 @@ fn java_lcm_receives_our_fragmented_frame() {
     let lcm = Lcm::new(&url).unwrap();
     let small = pattern(1000, 6);
     let big = pattern(RGBD_BYTES, 7);
-    let want = [format!("size {} crc32 {}", small.len(), crc32(&small)), format!("size {} crc32 {}", big.len(), crc32(&big))];
+    let want = [
+        format!("size {} crc32 {}", small.len(), crc32(&small)),
+        format!("size {} crc32 {}", big.len(), crc32(&big)),
+    ];
     let mut got: Vec<String> = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(30);
     while got.len() < 2 && Instant::now() < deadline {
         lcm.publish("TO_JAVA", &small).unwrap();
         lcm.publish("TO_JAVA", &big).unwrap();
         while let Some(line) = java.line(Duration::from_millis(500)) {
-            assert!(want.contains(&line), "Java received bytes we did not send: {line}");
+            assert!(
+                want.contains(&line),
+                "Java received bytes we did not send: {line}"
+            );
             if !got.contains(&line) {
                 got.push(line);
             }
         }
     }
-    assert!(got.contains(&want[1]), "Java did not receive the fragmented frame (got {got:?})");
-    assert!(got.contains(&want[0]), "Java did not receive the small message (got {got:?})");
-    assert!(java.wait_success(Duration::from_secs(10)), "the Java subscriber did not exit cleanly");
+    assert!(
+        got.contains(&want[1]),
+        "Java did not receive the fragmented frame (got {got:?})"
+    );
+    assert!(
+        got.contains(&want[0]),
+        "Java did not receive the small message (got {got:?})"
+    );
+    assert!(
+        java.wait_success(Duration::from_secs(10)),
+        "the Java subscriber did not exit cleanly"
+    );
     std::fs::remove_dir_all(&classes).unwrap();
 }

@@ -8,15 +8,26 @@ use std::io::Cursor;
 use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4};
 
 use lookaround_lcm::eventlog::{LogLimits, LogReader, LogWriter};
-use lookaround_lcm::reassembly::{Outcome, ReassemblyConfig, Reassembler};
+use lookaround_lcm::reassembly::{Outcome, Reassembler, ReassemblyConfig};
 use lookaround_lcm::wire::{self, MAGIC_LONG};
 use proptest::prelude::*;
 
-const CONFIG: ReassemblyConfig =
-    ReassemblyConfig { max_message_bytes: 1 << 20, budget_bytes: 3 << 20, max_in_flight: 4 };
+const CONFIG: ReassemblyConfig = ReassemblyConfig {
+    max_message_bytes: 1 << 20,
+    budget_bytes: 3 << 20,
+    max_in_flight: 4,
+};
 
 /// An LC03 datagram built by hand, so tests can split a payload at any points.
-fn fragment(seqno: u32, size: u32, offset: u32, no: u16, n: u16, channel: Option<&str>, data: &[u8]) -> Vec<u8> {
+fn fragment(
+    seqno: u32,
+    size: u32,
+    offset: u32,
+    no: u16,
+    n: u16,
+    channel: Option<&str>,
+    data: &[u8],
+) -> Vec<u8> {
     let mut d = Vec::new();
     d.extend_from_slice(&MAGIC_LONG.to_be_bytes());
     d.extend_from_slice(&seqno.to_be_bytes());
@@ -34,7 +45,11 @@ fn fragment(seqno: u32, size: u32, offset: u32, no: u16, n: u16, channel: Option
 
 /// A payload cut at `cuts` into fragments numbered by offset; fragment 0 carries the channel.
 fn split(seqno: u32, channel: &str, payload: &[u8], cuts: &[usize]) -> Vec<Vec<u8>> {
-    let mut bounds: Vec<usize> = cuts.iter().map(|c| c % payload.len()).filter(|&c| c > 0).collect();
+    let mut bounds: Vec<usize> = cuts
+        .iter()
+        .map(|c| c % payload.len())
+        .filter(|&c| c > 0)
+        .collect();
     bounds.push(0);
     bounds.push(payload.len());
     bounds.sort_unstable();
@@ -45,19 +60,38 @@ fn split(seqno: u32, channel: &str, payload: &[u8], cuts: &[usize]) -> Vec<Vec<u
         .enumerate()
         .map(|(i, w)| {
             let channel = (i == 0).then_some(channel);
-            fragment(seqno, payload.len() as u32, w[0] as u32, i as u16, n, channel, &payload[w[0]..w[1]])
+            fragment(
+                seqno,
+                payload.len() as u32,
+                w[0] as u32,
+                i as u16,
+                n,
+                channel,
+                &payload[w[0]..w[1]],
+            )
         })
         .collect()
 }
 
 fn source(i: u8) -> SocketAddr {
-    SocketAddr::V4(SocketAddrV4::new(Ipv4Addr::new(127, 0, 0, 1), 40_000 + u16::from(i)))
+    SocketAddr::V4(SocketAddrV4::new(
+        Ipv4Addr::new(127, 0, 0, 1),
+        40_000 + u16::from(i),
+    ))
 }
 
 fn check_budget(r: &Reassembler) -> Result<(), TestCaseError> {
     let s = r.stats();
-    prop_assert!(s.bytes_in_use <= CONFIG.budget_bytes, "bytes_in_use {} over budget", s.bytes_in_use);
-    prop_assert!(s.in_flight <= CONFIG.max_in_flight, "in_flight {} over budget", s.in_flight);
+    prop_assert!(
+        s.bytes_in_use <= CONFIG.budget_bytes,
+        "bytes_in_use {} over budget",
+        s.bytes_in_use
+    );
+    prop_assert!(
+        s.in_flight <= CONFIG.max_in_flight,
+        "in_flight {} over budget",
+        s.in_flight
+    );
     Ok(())
 }
 

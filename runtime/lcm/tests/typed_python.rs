@@ -24,18 +24,42 @@ fn generate_python() -> std::path::PathBuf {
         .filter(|p| p.extension().is_some_and(|x| x == "lcm"))
         .collect();
     sources.sort();
-    let status = Command::new(lcm_tool("lcm-gen")).arg("--python").args(&sources).arg("--ppath").arg(&out).status().unwrap();
+    let status = Command::new(lcm_tool("lcm-gen"))
+        .arg("--python")
+        .args(&sources)
+        .arg("--ppath")
+        .arg(&out)
+        .status()
+        .unwrap();
     assert!(status.success(), "lcm-gen --python failed");
     out
 }
 
-fn round_trip<T: Message + PartialEq + std::fmt::Debug>(lcm: &Lcm, url: &str, ppath: &std::path::Path, message: &T) {
+fn round_trip<T: Message + PartialEq + std::fmt::Debug>(
+    lcm: &Lcm,
+    url: &str,
+    ppath: &std::path::Path,
+    message: &T,
+) {
     let out = format!("TYPED_OUT_{}", T::TYPE_NAME.replace('.', "_"));
     let back = format!("TYPED_BACK_{}", T::TYPE_NAME.replace('.', "_"));
     let sub = lcm.subscribe_msg::<T>(&back).unwrap();
     let peer = Peer::python(&[
-        "decode", "--url", url, "--channel", &out, "--type", T::TYPE_NAME, "--ppath", ppath.to_str().unwrap(),
-        "--echo", &back, "--count", "1", "--timeout", "20",
+        "decode",
+        "--url",
+        url,
+        "--channel",
+        &out,
+        "--type",
+        T::TYPE_NAME,
+        "--ppath",
+        ppath.to_str().unwrap(),
+        "--echo",
+        &back,
+        "--count",
+        "1",
+        "--timeout",
+        "20",
     ]);
     peer.wait_ready(Duration::from_secs(15));
     for _round in 0..10 {
@@ -43,7 +67,11 @@ fn round_trip<T: Message + PartialEq + std::fmt::Debug>(lcm: &Lcm, url: &str, pp
         if let Ok(got) = sub.recv_timeout(Duration::from_secs(1)) {
             assert_eq!(&got.message, message, "{} changed through Python", T::TYPE_NAME);
             let line = peer.line(Duration::from_secs(5)).unwrap();
-            assert!(line.contains("\"reencoded_equal\": true"), "Python re-encoded {} differently: {line}", T::TYPE_NAME);
+            assert!(
+                line.contains("\"reencoded_equal\": true"),
+                "Python re-encoded {} differently: {line}",
+                T::TYPE_NAME
+            );
             assert_eq!(sub.decode_errors(), 0);
             return;
         }
@@ -61,7 +89,17 @@ fn every_top_level_type_round_trips_through_generated_python() {
     assert!(frame.encoded_size() > 1_500_000);
     round_trip(&lcm, &url, &ppath, &frame);
     round_trip(&lcm, &url, &ppath, &lcm_types::examples::detections(4, 7));
-    round_trip(&lcm, &url, &ppath, &Goal { x_m: 1.5, y_m: -2.25, policy_name: "ppo".into(), ..Goal::default() });
+    round_trip(
+        &lcm,
+        &url,
+        &ppath,
+        &Goal {
+            x_m: 1.5,
+            y_m: -2.25,
+            policy_name: "ppo".into(),
+            ..Goal::default()
+        },
+    );
     round_trip(&lcm, &url, &ppath, &Odometry::default());
     round_trip(&lcm, &url, &ppath, &Status::default());
     round_trip(&lcm, &url, &ppath, &DisagreementMap::default());

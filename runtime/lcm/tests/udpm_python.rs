@@ -18,7 +18,17 @@ fn python_receives_what_we_publish() {
     require_loopback_multicast();
     let url = test_url(7710);
     let lcm = Lcm::new(&url).unwrap();
-    let peer = Peer::python(&["receive", "--url", &url, "--channel", "TO_PY", "--count", "2", "--timeout", "20"]);
+    let peer = Peer::python(&[
+        "receive",
+        "--url",
+        &url,
+        "--channel",
+        "TO_PY",
+        "--count",
+        "2",
+        "--timeout",
+        "20",
+    ]);
     peer.wait_ready(Duration::from_secs(15));
 
     let small = pattern(SMALL_BYTES, 1);
@@ -33,7 +43,10 @@ fn python_receives_what_we_publish() {
         while let Some(line) = peer.line(deadline.saturating_duration_since(Instant::now())) {
             let r = parse_report(&line).unwrap_or_else(|| panic!("unexpected line from Python: {line}"));
             assert_eq!(r.channel, "TO_PY");
-            assert!(want.contains(&(r.size, r.crc32)), "Python got bytes we did not send: {r:?}");
+            assert!(
+                want.contains(&(r.size, r.crc32)),
+                "Python got bytes we did not send: {r:?}"
+            );
             got.insert((r.size, r.crc32));
         }
         if got == want {
@@ -42,7 +55,7 @@ fn python_receives_what_we_publish() {
     }
     assert_eq!(got, want, "Python did not receive both messages");
     let stats = lcm.stats();
-    assert!(stats.datagrams_sent >= 1 + RGBD_BYTES.div_ceil(lookaround_lcm::wire::FRAGMENT_MAX_BYTES) as u64);
+    assert!(stats.datagrams_sent > RGBD_BYTES.div_ceil(lookaround_lcm::wire::FRAGMENT_MAX_BYTES) as u64);
 }
 
 #[test]
@@ -53,15 +66,28 @@ fn we_receive_what_python_publishes() {
     let sub = lcm.subscribe("FROM_PY").unwrap();
     let sizes = format!("{SMALL_BYTES},{RGBD_BYTES}");
     let _peer = Peer::python(&[
-        "publish", "--url", &url, "--channel", "FROM_PY", "--sizes", &sizes, "--seed", "5", "--repeat", "10",
-        "--interval", "0.2",
+        "publish",
+        "--url",
+        &url,
+        "--channel",
+        "FROM_PY",
+        "--sizes",
+        &sizes,
+        "--seed",
+        "5",
+        "--repeat",
+        "10",
+        "--interval",
+        "0.2",
     ]);
     let small = pattern(SMALL_BYTES, 5);
     let big = pattern(RGBD_BYTES, 5);
     let (mut got_small, mut got_big) = (false, false);
     let deadline = Instant::now() + Duration::from_secs(20);
     while !(got_small && got_big) && Instant::now() < deadline {
-        let Ok(m) = sub.recv_timeout(Duration::from_millis(200)) else { continue };
+        let Ok(m) = sub.recv_timeout(Duration::from_millis(200)) else {
+            continue;
+        };
         assert_eq!(m.channel.as_ref(), "FROM_PY");
         match m.payload.len() {
             SMALL_BYTES => got_small |= m.payload.as_ref() == small.as_slice(),
@@ -70,9 +96,16 @@ fn we_receive_what_python_publishes() {
         }
     }
     assert!(got_small, "no intact {SMALL_BYTES}-byte message from Python");
-    assert!(got_big, "no intact {RGBD_BYTES}-byte fragmented message from Python");
+    assert!(
+        got_big,
+        "no intact {RGBD_BYTES}-byte fragmented message from Python"
+    );
     let stats = lcm.stats();
-    assert_eq!(stats.drops.bad_magic + stats.drops.fragment_out_of_range + stats.drops.overlap, 0, "{stats:?}");
+    assert_eq!(
+        stats.drops.bad_magic + stats.drops.fragment_out_of_range + stats.drops.overlap,
+        0,
+        "{stats:?}"
+    );
 }
 
 #[test]
@@ -81,8 +114,19 @@ fn python_echoes_back_to_us() {
     let url = test_url(7712);
     let lcm = Lcm::new(&url).unwrap();
     let sub = lcm.subscribe("ECHO_BACK").unwrap();
-    let peer =
-        Peer::python(&["echo", "--url", &url, "--channel", "ECHO_OUT", "--out", "ECHO_BACK", "--count", "2", "--timeout", "20"]);
+    let peer = Peer::python(&[
+        "echo",
+        "--url",
+        &url,
+        "--channel",
+        "ECHO_OUT",
+        "--out",
+        "ECHO_BACK",
+        "--count",
+        "2",
+        "--timeout",
+        "20",
+    ]);
     peer.wait_ready(Duration::from_secs(15));
     let big = pattern(RGBD_BYTES, 9);
     let mut echoed = false;
@@ -93,5 +137,8 @@ fn python_echoes_back_to_us() {
             break;
         }
     }
-    assert!(echoed, "the 1.5 MB message did not come back intact through Python");
+    assert!(
+        echoed,
+        "the 1.5 MB message did not come back intact through Python"
+    );
 }

@@ -25,12 +25,22 @@ fn own_messages_come_back_small_and_fragmented() {
     lcm.publish("NOT_SELF", b"ignored").unwrap();
     let first = sub.recv_timeout(WAIT).unwrap();
     let second = sub.recv_timeout(WAIT).unwrap();
-    assert_eq!((first.channel.as_ref(), first.payload.as_ref()), ("SELF_SMALL", &b"tiny"[..]));
+    assert_eq!(
+        (first.channel.as_ref(), first.payload.as_ref()),
+        ("SELF_SMALL", &b"tiny"[..])
+    );
     assert_eq!(second.channel.as_ref(), "SELF_BIG");
-    assert!(second.payload.as_ref() == big.as_slice(), "fragmented self-delivery corrupted");
+    assert!(
+        second.payload.as_ref() == big.as_slice(),
+        "fragmented self-delivery corrupted"
+    );
     let stats = lcm.stats();
     assert_eq!(stats.messages_published, 3);
-    assert!(stats.recv_buffer.granted_bytes >= 8 << 20, "recv_buf_size not applied: {:?}", stats.recv_buffer);
+    assert!(
+        stats.recv_buffer.granted_bytes >= 8 << 20,
+        "recv_buf_size not applied: {:?}",
+        stats.recv_buffer
+    );
     assert_eq!(stats.reassembly_bytes_in_use, 0);
 }
 
@@ -73,7 +83,13 @@ fn hostile_datagrams_are_counted_and_harmless() {
     assert_eq!(m.channel.as_ref(), "AFTER");
     let drops = lcm.stats().drops;
     assert_eq!(
-        (drops.bad_magic, drops.short_packet, drops.channel_unterminated, drops.payload_too_large, drops.bad_fragment_count),
+        (
+            drops.bad_magic,
+            drops.short_packet,
+            drops.channel_unterminated,
+            drops.payload_too_large,
+            drops.bad_fragment_count
+        ),
         (1, 1, 1, 1, 1),
         "{drops:?}"
     );
@@ -87,7 +103,10 @@ fn bad_channels_and_patterns_are_errors() {
     assert!(matches!(err, LcmError::Encode(_)), "{err}");
     assert!(err.to_string().contains("63"), "{err}");
     assert!(matches!(lcm.subscribe("[unclosed"), Err(LcmError::Subscribe(_))));
-    assert!(matches!(Lcm::new("udpm://239.255.76.67:7718?bogus=1"), Err(LcmError::Url(_))));
+    assert!(matches!(
+        Lcm::new("udpm://239.255.76.67:7718?bogus=1"),
+        Err(LcmError::Url(_))
+    ));
 }
 
 /// A hand-written message type: fingerprint then one big-endian i64.
@@ -110,14 +129,31 @@ impl Message for Counter {
     }
 
     fn decode(bytes: &[u8]) -> Result<Self, DecodeError> {
-        let truncated = DecodeError::Truncated { type_name: Self::TYPE_NAME, offset: 0, needed: 16, available: bytes.len() };
-        let fp: [u8; 8] = bytes.get(..8).and_then(|b| b.try_into().ok()).ok_or(truncated.clone())?;
+        let truncated = DecodeError::Truncated {
+            type_name: Self::TYPE_NAME,
+            offset: 0,
+            needed: 16,
+            available: bytes.len(),
+        };
+        let fp: [u8; 8] = bytes
+            .get(..8)
+            .and_then(|b| b.try_into().ok())
+            .ok_or(truncated.clone())?;
         let found = u64::from_be_bytes(fp);
         if found != Self::FINGERPRINT {
-            return Err(DecodeError::Fingerprint { type_name: Self::TYPE_NAME, expected: Self::FINGERPRINT, found });
+            return Err(DecodeError::Fingerprint {
+                type_name: Self::TYPE_NAME,
+                expected: Self::FINGERPRINT,
+                found,
+            });
         }
-        let value: [u8; 8] = bytes.get(8..16).and_then(|b| b.try_into().ok()).ok_or(truncated)?;
-        Ok(Counter { value: i64::from_be_bytes(value) })
+        let value: [u8; 8] = bytes
+            .get(8..16)
+            .and_then(|b| b.try_into().ok())
+            .ok_or(truncated)?;
+        Ok(Counter {
+            value: i64::from_be_bytes(value),
+        })
     }
 }
 
@@ -134,7 +170,10 @@ fn typed_subscription_decodes_and_counts_errors() {
         let got = sub.recv_timeout(WAIT).unwrap();
         assert_eq!(got.message, Counter { value: -42 }, "{url}");
         assert_eq!(sub.decode_errors(), 1, "{url}");
-        assert!(matches!(sub.last_decode_error(), Some(DecodeError::Fingerprint { .. })), "{url}");
+        assert!(
+            matches!(sub.last_decode_error(), Some(DecodeError::Fingerprint { .. })),
+            "{url}"
+        );
         assert_eq!(sub.try_recv().unwrap_err(), RecvError::Timeout);
     }
 }

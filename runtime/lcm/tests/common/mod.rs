@@ -7,14 +7,17 @@
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::sync::mpsc::{Receiver, channel};
 use std::time::{Duration, Instant};
 
 /// Bytes of a 640×480 RGB-D frame: rgb8 colour plus z16 depth.
 pub const RGBD_BYTES: usize = 640 * 480 * 3 + 640 * 480 * 2;
 
 pub fn repo_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..").canonicalize().unwrap()
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .canonicalize()
+        .unwrap()
 }
 
 pub fn venv_bin(name: &str) -> PathBuf {
@@ -30,8 +33,14 @@ pub fn venv_bin(name: &str) -> PathBuf {
 /// A tool binary the pip package `lcm` ships (the `.venv/bin` entries are Python wrappers that leave the
 /// real binary running when killed).
 pub fn lcm_tool(name: &str) -> PathBuf {
-    let path = repo_root().join(".venv/lib/python3.11/site-packages/bin").join(name);
-    assert!(path.exists(), "{} is missing: `.venv/bin/pip install lcm==1.5.3` ships it", path.display());
+    let path = repo_root()
+        .join(".venv/lib/python3.11/site-packages/bin")
+        .join(name);
+    assert!(
+        path.exists(),
+        "{} is missing: `.venv/bin/pip install lcm==1.5.3` ships it",
+        path.display()
+    );
     path
 }
 
@@ -53,7 +62,9 @@ pub fn test_url(port: u16) -> String {
 
 /// Byte i is (31 i + seed) mod 256, as `pattern()` in tests/transport/lcm_peer.py.
 pub fn pattern(size: usize, seed: u8) -> Vec<u8> {
-    (0..size).map(|i| (i.wrapping_mul(31) as u8).wrapping_add(seed)).collect()
+    (0..size)
+        .map(|i| (i.wrapping_mul(31) as u8).wrapping_add(seed))
+        .collect()
 }
 
 pub fn crc32(bytes: &[u8]) -> u32 {
@@ -83,7 +94,11 @@ impl Peer {
                 }
             }
         });
-        Peer { child, lines, name: name.to_owned() }
+        Peer {
+            child,
+            lines,
+            name: name.to_owned(),
+        }
     }
 
     pub fn python(args: &[&str]) -> Peer {
@@ -94,10 +109,7 @@ impl Peer {
 
     /// The next stdout line, or `None` after `timeout` (or when the peer closed stdout).
     pub fn line(&self, timeout: Duration) -> Option<String> {
-        match self.lines.recv_timeout(timeout) {
-            Ok(line) => Some(line),
-            Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => None,
-        }
+        self.lines.recv_timeout(timeout).ok()
     }
 
     /// Waits for a line equal to `READY` (skipping others) within `timeout`.
