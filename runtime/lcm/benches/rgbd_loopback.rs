@@ -192,12 +192,12 @@ fn main() {
         10
     };
     if peer == "rust" || peer == "both" || !benching {
-        let url = "udpm://239.255.76.67:7790?ttl=0&recv_buf_size=8388608";
+        let url = "udpm://239.255.76.67:7690?ttl=0&recv_buf_size=8388608";
         let mut o = receive(url, frames, || rust_publisher(url, frames, hz));
         report("rust", hz, &mut o);
     }
     if benching && (peer == "python" || peer == "both") {
-        let url = "udpm://239.255.76.67:7791?ttl=0&recv_buf_size=8388608";
+        let url = "udpm://239.255.76.67:7691?ttl=0&recv_buf_size=8388608";
         let mut o = receive(url, frames, || python_publisher(url, frames, hz));
         report("python", hz, &mut o);
     }

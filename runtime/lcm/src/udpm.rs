@@ -276,25 +276,31 @@ pub struct LoopbackSetupError {
 
 /// Checks that `lo` has MULTICAST and that 224.0.0.0/4 is routed to it (what LCM on one host needs).
 pub fn check_loopback_multicast() -> Result<(), LoopbackSetupError> {
+    let read = |path: &str| {
+        std::fs::read_to_string(path).map_err(|e| LoopbackSetupError {
+            problem: format!("cannot read {path} ({e})"),
+        })
+    };
+    check_loopback_tables(&read("/sys/class/net/lo/flags")?, &read("/proc/net/route")?)
+}
+
+/// [`check_loopback_multicast`] over the contents of `/sys/class/net/lo/flags` and `/proc/net/route`.
+pub fn check_loopback_tables(lo_flags: &str, proc_net_route: &str) -> Result<(), LoopbackSetupError> {
     const IFF_MULTICAST: u32 = 0x1000;
-    let flags = std::fs::read_to_string("/sys/class/net/lo/flags").map_err(|e| LoopbackSetupError {
-        problem: format!("cannot read /sys/class/net/lo/flags ({e})"),
+    let flags = u32::from_str_radix(lo_flags.trim().trim_start_matches("0x"), 16).map_err(|_| {
+        LoopbackSetupError {
+            problem: format!("unreadable lo flags {:?}", lo_flags.trim()),
+        }
     })?;
-    let flags =
-        u32::from_str_radix(flags.trim().trim_start_matches("0x"), 16).map_err(|_| LoopbackSetupError {
-            problem: format!("unreadable lo flags {:?}", flags.trim()),
-        })?;
     if flags & IFF_MULTICAST == 0 {
         return Err(LoopbackSetupError {
             problem: "interface lo has no MULTICAST flag".to_owned(),
         });
     }
-    let routes = std::fs::read_to_string("/proc/net/route").map_err(|e| LoopbackSetupError {
-        problem: format!("cannot read /proc/net/route ({e})"),
-    })?;
-    // Columns: Iface Destination Gateway Flags RefCnt Use Metric Mask ...; addresses in host-order hex.
-    let group = u32::from(Ipv4Addr::new(239, 255, 76, 67)).swap_bytes();
-    let routed_to_lo = routes.lines().skip(1).any(|line| {
+    // Columns: Iface Destination Gateway Flags RefCnt Use Metric Mask ...; addresses as the kernel holds
+    // them (network order read as a little-endian word), in hex.
+    let group = u32::from(crate::url::DEFAULT_GROUP).swap_bytes();
+    let routed_to_lo = proc_net_route.lines().skip(1).any(|line| {
         let cols: Vec<&str> = line.split_whitespace().collect();
         let hex = |i: usize| cols.get(i).and_then(|c| u32::from_str_radix(c, 16).ok());
         match (cols.first(), hex(1), hex(7)) {
@@ -308,4 +314,41 @@ pub fn check_loopback_multicast() -> Result<(), LoopbackSetupError> {
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)] // reason: a test fails loudly on the first bad value
+
+    use super::*;
+
+    const HEADER: &str =
+        "Iface\tDestination\tGateway \tFlags\tRefCnt\tUse\tMetric\tMask\t\tMTU\tWindow\tIRTT\n";
+    const DEFAULT_VIA_ETH0: &str = "eth0\t00000000\t010200C0\t0003\t0\t0\t0\t00000000\t0\t0\t0\n";
+    const MULTICAST_ON_LO: &str = "lo\t000000E0\t00000000\t0001\t0\t0\t0\t000000F0\t0\t0\t0\n";
+
+    #[test]
+    fn multicast_route_on_lo_passes() {
+        let routes = format!("{HEADER}{DEFAULT_VIA_ETH0}{MULTICAST_ON_LO}");
+        assert_eq!(
+            check_loopback_tables("0x9\n", &routes).map_err(|e| e.problem),
+            Err("interface lo has no MULTICAST flag".to_owned())
+        );
+        assert!(check_loopback_tables("0x1009\n", &routes).is_ok());
+    }
+
+    #[test]
+    fn missing_route_names_the_fix() {
+        let routes = format!("{HEADER}{DEFAULT_VIA_ETH0}");
+        let message = check_loopback_tables("0x1009", &routes).unwrap_err().to_string();
+        assert!(message.contains("ip route add 224.0.0.0/4 dev lo"), "{message}");
+        assert!(message.contains("ip link set lo multicast on"), "{message}");
+    }
+
+    #[test]
+    fn instances_can_be_shared_between_threads() {
+        fn shareable<T: Send + Sync>() {}
+        shareable::<crate::Lcm>();
+        shareable::<crate::Subscription>();
+    }
 }

@@ -29,7 +29,7 @@ fn events_in(path: &std::path::Path) -> Vec<lookaround_lcm::LogEvent> {
 #[test]
 fn log_from_lcm_logger_replays_through_file_provider() {
     require_loopback_multicast();
-    let url = test_url(7713);
+    let url = test_url(7613);
     let dir = temp_dir("logger");
     let log_path = dir.join("from_logger.lcmlog");
     let lcm = Lcm::new(&url).unwrap();

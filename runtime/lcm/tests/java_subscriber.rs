@@ -25,7 +25,7 @@ fn lcm_jar() -> std::path::PathBuf {
 #[test]
 fn java_lcm_receives_our_fragmented_frame() {
     require_loopback_multicast();
-    let url = test_url(7714);
+    let url = test_url(7614);
     let jar = lcm_jar();
     let classes = std::env::temp_dir().join(format!("lookaround_lcm_java_{}", std::process::id()));
     std::fs::create_dir_all(&classes).unwrap();

@@ -83,7 +83,7 @@ fn round_trip<T: Message + PartialEq + std::fmt::Debug>(
 fn every_top_level_type_round_trips_through_generated_python() {
     require_loopback_multicast();
     let ppath = generate_python();
-    let url = test_url(7709);
+    let url = test_url(7609);
     let lcm = Lcm::new(&url).unwrap();
     let frame = lcm_types::examples::rgbd_frame(640, 480, 7);
     assert!(frame.encoded_size() > 1_500_000);

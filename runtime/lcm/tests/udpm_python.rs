@@ -16,7 +16,7 @@ const SMALL_BYTES: usize = 100;
 #[test]
 fn python_receives_what_we_publish() {
     require_loopback_multicast();
-    let url = test_url(7710);
+    let url = test_url(7610);
     let lcm = Lcm::new(&url).unwrap();
     let peer = Peer::python(&[
         "receive",
@@ -61,7 +61,7 @@ fn python_receives_what_we_publish() {
 #[test]
 fn we_receive_what_python_publishes() {
     require_loopback_multicast();
-    let url = test_url(7711);
+    let url = test_url(7611);
     let lcm = Lcm::new(&url).unwrap();
     let sub = lcm.subscribe("FROM_PY").unwrap();
     let sizes = format!("{SMALL_BYTES},{RGBD_BYTES}");
@@ -111,7 +111,7 @@ fn we_receive_what_python_publishes() {
 #[test]
 fn python_echoes_back_to_us() {
     require_loopback_multicast();
-    let url = test_url(7712);
+    let url = test_url(7612);
     let lcm = Lcm::new(&url).unwrap();
     let sub = lcm.subscribe("ECHO_BACK").unwrap();
     let peer = Peer::python(&[

@@ -17,7 +17,7 @@ const WAIT: Duration = Duration::from_secs(5);
 #[test]
 fn own_messages_come_back_small_and_fragmented() {
     require_loopback_multicast();
-    let lcm = Lcm::new(&test_url(7715)).unwrap();
+    let lcm = Lcm::new(&test_url(7615)).unwrap();
     let sub = lcm.subscribe("SELF_.*").unwrap();
     let big = pattern(RGBD_BYTES, 1);
     lcm.publish("SELF_SMALL", b"tiny").unwrap();
@@ -47,7 +47,7 @@ fn own_messages_come_back_small_and_fragmented() {
 #[test]
 fn two_instances_share_a_port() {
     require_loopback_multicast();
-    let url = test_url(7716);
+    let url = test_url(7616);
     let a = Lcm::new(&url).unwrap();
     let b = Lcm::new(&url).unwrap();
     let sub_a = a.subscribe("SHARED").unwrap();
@@ -60,7 +60,7 @@ fn two_instances_share_a_port() {
 #[test]
 fn hostile_datagrams_are_counted_and_harmless() {
     require_loopback_multicast();
-    let port = 7717;
+    let port = 7617;
     let lcm = Lcm::new(&test_url(port)).unwrap();
     let sub = lcm.subscribe(".*").unwrap();
     let raw = UdpSocket::bind("0.0.0.0:0").unwrap();
@@ -98,13 +98,13 @@ fn hostile_datagrams_are_counted_and_harmless() {
 #[test]
 fn bad_channels_and_patterns_are_errors() {
     require_loopback_multicast();
-    let lcm = Lcm::new(&test_url(7718)).unwrap();
+    let lcm = Lcm::new(&test_url(7618)).unwrap();
     let err = lcm.publish(&"C".repeat(64), b"").unwrap_err();
     assert!(matches!(err, LcmError::Encode(_)), "{err}");
     assert!(err.to_string().contains("63"), "{err}");
     assert!(matches!(lcm.subscribe("[unclosed"), Err(LcmError::Subscribe(_))));
     assert!(matches!(
-        Lcm::new("udpm://239.255.76.67:7718?bogus=1"),
+        Lcm::new("udpm://239.255.76.67:7618?bogus=1"),
         Err(LcmError::Url(_))
     ));
 }
@@ -159,7 +159,7 @@ impl Message for Counter {
 
 #[test]
 fn typed_subscription_decodes_and_counts_errors() {
-    for url in ["memq://".to_owned(), test_url(7719)] {
+    for url in ["memq://".to_owned(), test_url(7619)] {
         if url.starts_with("udpm") {
             require_loopback_multicast();
         }
