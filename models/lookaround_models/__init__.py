@@ -1,0 +1,1 @@
+"""Learning for lookaround (torch on CPU): the exploration policy network and its export to ONNX."""

@@ -1,0 +1,116 @@
+//! The shipped untrained policy (exported by `models/lookaround_models/export_policy.py`) through tract.
+#![allow(clippy::unwrap_used)] // reason: tests fail loudly on purpose
+
+use std::path::PathBuf;
+
+use lookaround_policy::{OnnxPolicy, PolicyError, PolicyInput};
+
+fn untrained() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/policies/untrained.onnx")
+}
+
+fn maps(k: usize, seed: u32) -> (Vec<f32>, Vec<f32>) {
+    let h = (0..k * k)
+        .map(|i| ((i as u32).wrapping_mul(2_654_435_761).wrapping_add(seed) % 1000) as f32 / 1000.0);
+    let m = (0..k * k).map(|i| if (i / k + i % k) % 7 < 3 { 1.0 } else { 0.0 });
+    (h.collect(), m.collect())
+}
+
+#[test]
+fn the_untrained_policy_loads_and_gives_a_goal_in_the_unit_square() {
+    let mut policy = OnnxPolicy::load(&untrained(), 128).unwrap();
+    let (h, m) = maps(128, 1);
+    let input = PolicyInput {
+        disagreement: &h,
+        explored: &m,
+        yaw_rad: 0.3,
+    };
+    let goal = policy.goal(&input).unwrap();
+    assert!(
+        (0.0..=1.0).contains(&goal.u) && (0.0..=1.0).contains(&goal.v),
+        "{goal:?}"
+    );
+    assert_eq!(policy.goal(&input).unwrap(), goal, "deterministic");
+    let (h2, _) = maps(128, 99);
+    let other = policy
+        .goal(&PolicyInput {
+            disagreement: &h2,
+            explored: &m,
+            yaw_rad: 2.0,
+        })
+        .unwrap();
+    assert_ne!(other, goal, "the goal depends on the input");
+}
+
+#[test]
+fn a_model_of_the_wrong_map_size_is_rejected_naming_file_and_shapes() {
+    let err = OnnxPolicy::load(&untrained(), 64).unwrap_err();
+    let text = err.to_string();
+    assert!(matches!(err, PolicyError::Interface { .. }), "{text}");
+    assert!(text.contains("untrained.onnx"), "{text}");
+    assert!(text.contains("[1, 2, 64, 64]") && text.contains("128"), "{text}");
+}
+
+#[test]
+fn a_file_that_is_not_onnx_is_a_load_error() {
+    let dir = std::env::temp_dir().join(format!("lookaround-policy-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let junk = dir.join("junk.onnx");
+    std::fs::write(&junk, b"not a protobuf at all").unwrap();
+    assert!(matches!(
+        OnnxPolicy::load(&junk, 128),
+        Err(PolicyError::Load { .. })
+    ));
+    let truncated = dir.join("truncated.onnx");
+    let bytes = std::fs::read(untrained()).unwrap();
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    assert!(OnnxPolicy::load(&truncated, 128).is_err());
+    let missing = OnnxPolicy::load(&dir.join("missing.onnx"), 128)
+        .unwrap_err()
+        .to_string();
+    assert!(missing.contains("missing.onnx"), "{missing}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_inputs_are_errors_not_goals() {
+    let mut policy = OnnxPolicy::load(&untrained(), 128).unwrap();
+    let (h, m) = maps(128, 1);
+    let short = policy.goal(&PolicyInput {
+        disagreement: &h[..100],
+        explored: &m,
+        yaw_rad: 0.0,
+    });
+    assert!(short.unwrap_err().to_string().contains("16384"));
+    let mut nan = h.clone();
+    nan[5] = f32::NAN;
+    assert!(
+        policy
+            .goal(&PolicyInput {
+                disagreement: &nan,
+                explored: &m,
+                yaw_rad: 0.0
+            })
+            .is_err()
+    );
+    let mut big = m.clone();
+    big[0] = 2.0;
+    assert!(
+        policy
+            .goal(&PolicyInput {
+                disagreement: &h,
+                explored: &big,
+                yaw_rad: 0.0
+            })
+            .is_err()
+    );
+    assert!(
+        policy
+            .goal(&PolicyInput {
+                disagreement: &h,
+                explored: &m,
+                yaw_rad: f64::INFINITY
+            })
+            .is_err()
+    );
+}
