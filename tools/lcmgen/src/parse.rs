@@ -305,6 +305,7 @@ impl Parser<'_> {
                 Tok::Punct(c) => {
                     return Err(self.error_at(pos, format!("expected 'package' or 'struct', found '{c}'")));
                 }
+                // `peek` has already folded comments into `self.doc`.
                 Tok::Comment(_) => {}
             }
         }
