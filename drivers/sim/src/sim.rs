@@ -256,6 +256,13 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_sim_can_move_to_another_thread() {
+        fn assert_send<T: Send + Clone>() {}
+        assert_send::<Sim>();
+        assert_send::<Observation>();
+    }
+
+    #[test]
     fn loads_from_toml_with_nested_sections() {
         let text = "scene_seed = 1_100_004\nstep_period_ns = 100_000_000\n[camera]\nwidth = 320\nheight = 240\nhfov_deg = 87.0\nvfov_deg = 58.0\nheight_m = 1.2\n[camera.noise]\nenabled = true\n[robot.odometry]\nenabled = true\n[detector]\nmin_score = 0.5\n";
         let c: SimConfig = toml::from_str(text).unwrap();
