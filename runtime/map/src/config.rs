@@ -222,7 +222,12 @@ impl MapConfig {
             self.score_threshold,
             "in [0, 1]",
         )?;
-        check(self.erosion_px <= 63, "erosion_px", self.erosion_px, "0..=63")?;
+        check(
+            self.erosion_px <= 63 && (self.erosion_px <= 1 || self.erosion_px % 2 == 1),
+            "erosion_px",
+            self.erosion_px,
+            "0, 1 or an odd size up to 63",
+        )?;
         check(
             self.depth_min_m.is_finite() && self.depth_min_m >= 0.0,
             "depth_min_m",

@@ -80,10 +80,22 @@ fn a_rendered_room_gives_objects_inside_their_boxes_and_explored_floor() {
         "the orbit sees several boxes per frame"
     );
     let mut map = SemanticMap::new(MapConfig::default()).unwrap();
+    let mark = map.reward_mark();
     for f in &frames {
         let stats = fuse(&mut map, &cam, f).unwrap();
         assert!(stats.points_lifted > 0);
     }
+    let rewards = map.rewards_since(&mark);
+    assert!(
+        (rewards.coverage_m2 - map.explored_m2()).abs() < 1e-9,
+        "coverage counts newly explored m²"
+    );
+    assert!((rewards.look_around - map.total_disagreement()).abs() < 1e-9);
+    assert!(
+        rewards.semantic_curiosity > 0.0,
+        "wavering hard classes land in shared columns"
+    );
+    assert!(rewards.informative_trajectories > 0.0);
     let objects = map.objects();
     assert!(objects.len() >= 5, "{} objects", objects.len());
     let big: Vec<_> = objects.iter().filter(|o| o.voxels >= 20).collect();
@@ -250,6 +262,39 @@ fn bad_input_is_an_error_and_changes_nothing() {
     assert_eq!(state(&map), before, "no failed call touched the map");
     fuse(&mut map, &cam, good).unwrap();
     assert_ne!(state(&map).0.frames, before.0.frames);
+}
+
+#[test]
+fn a_window_that_follows_the_agent_moves_with_it() {
+    let cfg = MapConfig {
+        topdown: lookaround_map::TopDownConfig {
+            window_follows_agent: true,
+            ..Default::default()
+        },
+        ..MapConfig::default()
+    };
+    let mut map = SemanticMap::new(cfg).unwrap();
+    map.update_pose(Isometry3::translation(3.0, -2.0, 0.0)).unwrap();
+    let td = map.topdown();
+    let centre = [
+        td.window_min_xy_m[0] + 64.0 * td.cell_m,
+        td.window_min_xy_m[1] + 64.0 * td.cell_m,
+    ];
+    assert!(
+        (centre[0] - 3.0).abs() <= td.cell_m && (centre[1] + 2.0).abs() <= td.cell_m,
+        "{centre:?}"
+    );
+    assert_eq!(
+        td.explored[64 * 128 + 64],
+        1.0,
+        "the agent sits in the middle cell"
+    );
+    let yawed = Isometry3::from_parts(
+        Translation3::new(3.0, -2.0, 0.0),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, 0.5),
+    );
+    map.update_pose(yawed).unwrap();
+    assert!((map.topdown().agent_yaw_rad - 0.5).abs() < 1e-12);
 }
 
 #[test]

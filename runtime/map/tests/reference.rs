@@ -268,6 +268,31 @@ proptest! {
     }
 
     #[test]
+    fn ids_are_stable_growing_keeps_and_merging_keeps_the_oldest(
+        frames in prop::collection::vec(prop::collection::vec(det_strategy(), 1..3), 1..10),
+    ) {
+        // One class and one score: objects only grow and merge.
+        let mut map = SemanticMap::new(small_config()).unwrap();
+        let mut previous: Vec<(u64, HashSet<[i32; 3]>)> = Vec::new();
+        let mut max_id = 0;
+        for frame in &frames {
+            let same: Vec<Det> = frame.iter().map(|d| Det { scores: COUCH.to_vec(), keys: d.keys.clone() }).collect();
+            fuse_all(&mut map, &[same]);
+            let now: Vec<(u64, HashSet<[i32; 3]>)> =
+                map.object_voxels().into_iter().map(|(id, keys)| (id, keys.into_iter().collect())).collect();
+            for (id, voxels) in &now {
+                let ancestors: Vec<u64> = previous.iter().filter(|(_, v)| !v.is_disjoint(voxels)).map(|(i, _)| *i).collect();
+                match ancestors.iter().min() {
+                    Some(oldest) => prop_assert_eq!(id, oldest, "an object keeps the oldest id of what it grew from"),
+                    None => prop_assert!(*id > max_id, "a new object gets a new id"),
+                }
+            }
+            max_id = now.iter().map(|(i, _)| *i).max().unwrap_or(max_id).max(max_id);
+            previous = now;
+        }
+    }
+
+    #[test]
     fn scores_equal_the_formulas(vectors in prop::collection::vec(prop::collection::vec(0.01f32..1.0, 7), 1..16)) {
         // One voxel hit by every detection: one object (its class may flip; it keeps its store).
         let mut map = SemanticMap::new(small_config()).unwrap();
