@@ -639,3 +639,40 @@ fn jittered_box(mask: &Mask, k: &Intrinsics, sigma: f64, r: &mut Rng) -> [f32; 4
 pub fn true_class(scene: &Scene, d: &Detection) -> Option<ObjectClass> {
     scene.object(d.gt_instance_id).and_then(|o| o.kind.class())
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, reason = "tests fail loudly")]
+    use super::*;
+    use crate::scene::SceneConfig;
+
+    #[test]
+    fn confusions_never_name_the_true_class() {
+        for (c, row) in CONFUSION.iter().enumerate() {
+            assert_eq!(row[c], 0.0);
+            assert!(row.iter().sum::<f64>() > 0.9);
+        }
+    }
+
+    #[test]
+    fn view_hardness_is_smooth_and_has_hard_and_easy_sectors() {
+        let scene = Scene::generate(3, &SceneConfig::default()).unwrap();
+        let det = Detector::new(&scene, DetectorConfig::default()).unwrap();
+        let mut hard_share = 0.0;
+        for o in &scene.objects {
+            let h: Vec<f64> = (0..360)
+                .map(|d| det.view_hardness(o.instance_id, f64::from(d).to_radians()))
+                .collect();
+            let max_jump = h.windows(2).map(|w| (w[1] - w[0]).abs()).fold(0.0, f64::max);
+            // A steep but continuous sigmoid: one degree never flips easy to hard.
+            assert!(
+                max_jump < 0.5,
+                "object {}: jump {max_jump} per degree",
+                o.instance_id
+            );
+            hard_share += h.iter().filter(|x| **x > 0.5).count() as f64 / 360.0;
+        }
+        let mean = hard_share / scene.objects.len() as f64;
+        assert!(mean > 0.15 && mean < 0.45, "mean hard share {mean}");
+    }
+}

@@ -115,10 +115,19 @@ impl Sim {
     /// A simulator in a given (for example loaded) scene.
     ///
     /// # Errors
-    /// [`SimError::Config`] or [`SimError::InvalidScene`].
+    /// [`SimError::Config`], or [`SimError::InvalidScene`] for a scene that fails its checks or
+    /// whose start the robot does not fit at.
     pub fn with_scene(config: SimConfig, scene: Scene) -> Result<Self, SimError> {
         config.validate()?;
         scene.check()?;
+        if scene.clearance_m([scene.start.x_m, scene.start.y_m]) < config.robot.radius_m {
+            return Err(SimError::InvalidScene {
+                reason: format!(
+                    "the robot (radius {} m) does not fit at the start {:?}",
+                    config.robot.radius_m, scene.start
+                ),
+            });
+        }
         let domain = &config.scene.appearance;
         let renderer = Renderer::new(&scene, domain.ambient, domain.light_dir);
         let detector = Detector::new(&scene, config.detector.clone())?;
