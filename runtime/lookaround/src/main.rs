@@ -1,6 +1,8 @@
 //! `lookaround`: the one binary of the on-robot runtime. Each subcommand wires library crates to ports;
 //! no algorithm lives here.
 
+mod config;
+mod sim;
 mod spy;
 mod types;
 
@@ -18,6 +20,8 @@ struct Cli {
 enum Command {
     /// List our LCM types with their fingerprints.
     Types(types::Args),
+    /// Run the simulated robot: publish RGB-D, odometry and detections, follow goals.
+    Sim(sim::Args),
     /// Decode live traffic or a log: a table of channels, or one JSON object per message.
     Spy(spy::Args),
 }
@@ -26,5 +30,6 @@ fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Types(args) => types::run(&args),
         Command::Spy(args) => spy::run(&args),
+        Command::Sim(args) => sim::run(&args),
     }
 }

@@ -78,7 +78,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
     }
     if !args.json {
-        spy.tick(lookaround_lcm_now_us());
+        // The rates stay those of the last whole interval.
         print_table(&mut out, &spy, &lcm, &label, started)?;
     }
     Ok(())
@@ -100,13 +100,36 @@ fn print_table(
     let stats = lcm.stats();
     writeln!(out, "\n-- {:.0} s on {url} --", started.elapsed().as_secs_f64())?;
     write!(out, "{}", spy.table())?;
+    let d = &stats.drops;
+    let reasons: Vec<String> = [
+        ("bad_magic", d.bad_magic),
+        ("short_packet", d.short_packet),
+        ("channel_unterminated", d.channel_unterminated),
+        ("channel_too_long", d.channel_too_long),
+        ("channel_not_utf8", d.channel_not_utf8),
+        ("payload_too_large", d.payload_too_large),
+        ("bad_fragment_count", d.bad_fragment_count),
+        ("fragment_out_of_range", d.fragment_out_of_range),
+        ("duplicate_fragment", d.duplicate_fragment),
+        ("overlap", d.overlap),
+        ("evicted_incomplete", d.evicted_incomplete),
+        ("superseded_incomplete", d.superseded_incomplete),
+    ]
+    .iter()
+    .filter(|(_, n)| *n > 0)
+    .map(|(name, n)| format!("{name}={n}"))
+    .collect();
     writeln!(
         out,
-        "transport: {} datagrams, {} dropped ({:?}), {} queue drops, receive buffer {:?}",
+        "transport: {} datagrams, {} dropped{}, {} queue drops, receive buffer {} bytes granted",
         stats.datagrams_received,
-        stats.drops.total(),
-        stats.drops,
+        d.total(),
+        if reasons.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", reasons.join(", "))
+        },
         stats.queue_drops,
-        stats.recv_buffer
+        stats.recv_buffer.granted_bytes,
     )
 }

@@ -1,0 +1,89 @@
+//! The one configuration file (`config/lookaround.toml` documents every field with its default).
+//!
+//! Each section is the config struct of the crate it configures, defined next to its code; this file
+//! only assembles them. Every field has a default; an unknown key or a bad value is an error naming the
+//! key, the value and what is allowed (serde's `deny_unknown_fields` and each crate's `validate`).
+
+use std::path::Path;
+
+use anyhow::Context as _;
+use lookaround_daemon::sync::SyncConfig;
+use lookaround_ports::{Binding, LcmBinding};
+use lookaround_sim::SimConfig;
+use serde::Deserialize;
+
+/// The whole file.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// The LCM instance every LCM-bound port shares.
+    pub lcm: LcmSection,
+    /// Which carrier each port uses.
+    pub ports: PortsSection,
+    /// Pairing of frames, detections and odometry.
+    pub sync: SyncConfig,
+    /// The simulated robot of `lookaround sim` and `lookaround demo`.
+    pub sim: SimConfig,
+}
+
+/// `[lcm]`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LcmSection {
+    /// LCM URL, e.g. `udpm://239.255.76.67:7667?ttl=0&recv_buf_size=8388608`. Empty: `LCM_DEFAULT_URL`,
+    /// then LCM's default. `file:///path.lcmlog?mode=w` records instead of sending.
+    pub url: String,
+}
+
+/// `[ports.*]`: one binding per port; see `lookaround_ports::Binding`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PortsSection {
+    pub rgbd: Binding,
+    pub odometry: Binding,
+    pub detections: Binding,
+    pub goal: Binding,
+    pub status: Binding,
+    pub disagreement: Binding,
+}
+
+impl Default for PortsSection {
+    fn default() -> Self {
+        let lcm = |channel: &str, depth: usize| {
+            Binding::Lcm(LcmBinding {
+                channel: channel.into(),
+                queue_depth: depth,
+            })
+        };
+        Self {
+            // Frames are big: keep the two freshest; odometry is small and every sample matters.
+            rgbd: lcm("LOOKAROUND_RGBD", 2),
+            odometry: lcm("LOOKAROUND_ODOM", 256),
+            detections: lcm("LOOKAROUND_DETECTIONS", 8),
+            goal: lcm("LOOKAROUND_GOAL", 4),
+            status: lcm("LOOKAROUND_STATUS", 4),
+            disagreement: lcm("LOOKAROUND_DISAGREEMENT", 2),
+        }
+    }
+}
+
+impl Config {
+    /// Reads and checks `path`.
+    pub fn load(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read config {}", path.display()))?;
+        Self::parse(&text).with_context(|| format!("bad config {}", path.display()))
+    }
+
+    /// Parses and checks TOML text.
+    pub fn parse(text: &str) -> anyhow::Result<Self> {
+        let config: Self = toml::from_str(text)?;
+        config.sim.validate().context("in [sim]")?;
+        Ok(config)
+    }
+
+    /// The file if given, else the defaults.
+    pub fn load_or_default(path: Option<&Path>) -> anyhow::Result<Self> {
+        path.map_or_else(|| Ok(Self::default()), Self::load)
+    }
+}
