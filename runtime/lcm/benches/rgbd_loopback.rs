@@ -6,6 +6,7 @@
 //! `lcm` on the C core publishes, tests/transport/lcm_peer.py). Our receiver in both cases.
 //!
 //!     cargo bench -p lookaround_lcm --bench rgbd_loopback -- [--seconds 30] [--hz 30] [--peer rust|python|both]
+//!         [--recv-buf BYTES]   (receiver's recv_buf_size; default 8388608, 0 = the kernel default)
 //!
 //! Without `--bench` (as `cargo test --all-targets` runs it) it does a ten-frame smoke run of the rust peer.
 
@@ -186,19 +187,24 @@ fn main() {
     if let Err(e) = lookaround_lcm::check_loopback_multicast() {
         panic!("{e}");
     }
+    let recv_buf: usize = value("--recv-buf").map_or(8 << 20, |v| v.parse().unwrap());
+    let url = |port: u16| match recv_buf {
+        0 => format!("udpm://239.255.76.67:{port}?ttl=0"),
+        bytes => format!("udpm://239.255.76.67:{port}?ttl=0&recv_buf_size={bytes}"),
+    };
     let frames = if benching {
         (hz * seconds).round() as u64
     } else {
         10
     };
     if peer == "rust" || peer == "both" || !benching {
-        let url = "udpm://239.255.76.67:7690?ttl=0&recv_buf_size=8388608";
-        let mut o = receive(url, frames, || rust_publisher(url, frames, hz));
+        let url = url(7690);
+        let mut o = receive(&url, frames, || rust_publisher(&url, frames, hz));
         report("rust", hz, &mut o);
     }
     if benching && (peer == "python" || peer == "both") {
-        let url = "udpm://239.255.76.67:7691?ttl=0&recv_buf_size=8388608";
-        let mut o = receive(url, frames, || python_publisher(url, frames, hz));
+        let url = url(7691);
+        let mut o = receive(&url, frames, || python_publisher(&url, frames, hz));
         report("python", hz, &mut o);
     }
 }
