@@ -79,6 +79,15 @@ struct Solid {
     material: Material,
 }
 
+/// One image column's horizontal ray and its visible spans `spans[start..end]`.
+#[derive(Debug, Clone, Copy)]
+struct Column {
+    start: usize,
+    end: usize,
+    dir: [f64; 2],
+    norm: f64,
+}
+
 #[derive(Debug, Clone, Copy)]
 struct SpanHit {
     t_in: f64,
@@ -102,6 +111,7 @@ pub struct Renderer {
     n_objects: usize,
     spans: Vec<SpanHit>,
     column_start: Vec<usize>,
+    columns: Vec<Column>,
     depth_m: Vec<f32>,
     amodal_scratch: Vec<(u16, u32, u32)>,
 }
@@ -151,6 +161,7 @@ impl Renderer {
             n_objects: scene.objects.len(),
             spans: Vec::new(),
             column_start: Vec::new(),
+            columns: Vec::new(),
             depth_m: Vec::new(),
             amodal_scratch: Vec::new(),
         }
@@ -188,10 +199,10 @@ impl Renderer {
         let cam = world_from_base.transform([camera.forward_offset_m, 0.0]);
         let hc = camera.height_m;
         let ceiling = self.wall_height_m;
-        let inv_y: Vec<f64> = (0..h).map(|v| (v as f64 + 0.5 - k.cy) / k.fy).collect();
-
+        // Pass 1, per column: the 2D spans of every solid, sorted, cut after the first wall.
         self.spans.clear();
         self.column_start.clear();
+        self.columns.clear();
         for u in 0..w {
             let x = (u as f64 + 0.5 - k.cx) / k.fx;
             let dir = [forward[0] + x * right[0], forward[1] + x * right[1]];
@@ -222,14 +233,27 @@ impl Renderer {
                 .map(|s| s.t_in.max(NEAR_M))
                 .fold(f64::INFINITY, f64::min);
             let visible_end = col.iter().position(|s| s.t_in > t_wall).unwrap_or(col.len());
-            let col = &self.spans[start..start + visible_end];
             let norm = (dir[0] * dir[0] + dir[1] * dir[1] + 1.0).sqrt();
-            for (v, &y) in inv_y.iter().enumerate() {
+            self.columns.push(Column {
+                start,
+                end: start + visible_end,
+                dir,
+                norm,
+            });
+        }
+
+        // Pass 2, row by row (so writes are sequential): the nearest hit along each pixel's ray.
+        for v in 0..h {
+            let y = (v as f64 + 0.5 - k.cy) / k.fy;
+            let recip_y = if y.abs() > 1e-12 { 1.0 / y } else { 0.0 };
+            for (u, column) in self.columns.iter().enumerate() {
+                let col = &self.spans[column.start..column.end];
+                let dir = column.dir;
                 // Floor (y > 0) or ceiling (y < 0) first.
                 let (mut best, mut nz) = if y > 1e-12 {
-                    (hc / y, 1.0)
+                    (hc * recip_y, 1.0)
                 } else if y < -1e-12 {
-                    ((hc - ceiling) / y, -1.0)
+                    ((hc - ceiling) * recip_y, -1.0)
                 } else {
                     (f64::INFINITY, 0.0)
                 };
@@ -240,9 +264,9 @@ impl Renderer {
                         break;
                     }
                     let (zlo, zhi) = if y > 1e-12 {
-                        ((hc - s.z1) / y, (hc - s.z0) / y)
+                        ((hc - s.z1) * recip_y, (hc - s.z0) * recip_y)
                     } else if y < -1e-12 {
-                        ((hc - s.z0) / y, (hc - s.z1) / y)
+                        ((hc - s.z0) * recip_y, (hc - s.z1) * recip_y)
                     } else if s.z0 <= hc && hc <= s.z1 {
                         (f64::NEG_INFINITY, f64::INFINITY)
                     } else {
@@ -264,19 +288,16 @@ impl Renderer {
                 let px = v * w + u;
                 let world = [cam[0] + best * dir[0], cam[1] + best * dir[1], hc - best * y];
                 let (material, owner) = match hit {
-                    Some(j) => {
-                        let s = &self.solids[col[j].solid as usize];
-                        (s.material, col[j].owner)
-                    }
-                    None if nz > 0.0 => (self.structure.floor, 0),
-                    None => (self.structure.ceiling, 0),
+                    Some(j) => (&self.solids[col[j].solid as usize].material, col[j].owner),
+                    None if nz > 0.0 => (&self.structure.floor, 0),
+                    None => (&self.structure.ceiling, 0),
                 };
                 let albedo = material.albedo(world);
                 let lambert = (normal[0] * self.light_dir[0]
                     + normal[1] * self.light_dir[1]
                     + normal[2] * self.light_dir[2])
                     .max(0.0);
-                let head = ((normal[0] * dir[0] + normal[1] * dir[1] - normal[2] * y) / norm).abs();
+                let head = ((normal[0] * dir[0] + normal[1] * dir[1] - normal[2] * y) / column.norm).abs();
                 let shade =
                     self.ambient + (1.0 - self.ambient) * (0.55 * lambert as f32 + 0.45 * head as f32);
                 for (out, a) in frame.rgb8[px * 3..px * 3 + 3].iter_mut().zip(albedo) {
