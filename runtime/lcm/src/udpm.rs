@@ -196,7 +196,9 @@ fn set_recv_buffer(socket: &Socket, requested: Option<usize>) -> Result<RecvBuff
         .map_err(io_error("setting SO_RCVBUF"))?;
     let mut granted_bytes = socket.recv_buffer_size().map_err(io_error("reading SO_RCVBUF"))?;
     let mut forced = false;
-    if granted_bytes < requested_bytes {
+    // Linux doubles the request for its bookkeeping and reports the doubled value, so a buffer the kernel
+    // did not cap reads back as at least twice the request.
+    if granted_bytes < requested_bytes.saturating_mul(2) {
         // Above net.core.rmem_max only CAP_NET_ADMIN may go (SO_RCVBUFFORCE); without it keep what we have.
         let size = i32::try_from(requested_bytes).unwrap_or(i32::MAX) as usize;
         if nix::sys::socket::setsockopt(socket, nix::sys::socket::sockopt::RcvBufForce, &size).is_ok() {

@@ -177,3 +177,37 @@ fn typed_subscription_decodes_and_counts_errors() {
         assert_eq!(sub.try_recv().unwrap_err(), RecvError::Timeout);
     }
 }
+
+fn running_as_root() -> bool {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    let uid_line = status.lines().find(|l| l.starts_with("Uid:")).unwrap();
+    uid_line.split_whitespace().nth(2) == Some("0") // effective uid
+}
+
+#[test]
+fn recv_buf_size_above_rmem_max_is_forced_as_root() {
+    require_loopback_multicast();
+    let rmem_max: usize = std::fs::read_to_string("/proc/sys/net/core/rmem_max")
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    let requested = 2 * rmem_max;
+    let lcm = Lcm::new(&format!(
+        "udpm://239.255.76.67:7608?ttl=0&recv_buf_size={requested}"
+    ))
+    .unwrap();
+    let granted = lcm.stats().recv_buffer;
+    assert_eq!(granted.requested_bytes, requested);
+    if running_as_root() {
+        assert!(
+            granted.forced && granted.granted_bytes >= 2 * requested,
+            "{granted:?}"
+        );
+    } else {
+        assert!(
+            !granted.forced && granted.granted_bytes <= 2 * rmem_max,
+            "{granted:?}"
+        );
+    }
+}
