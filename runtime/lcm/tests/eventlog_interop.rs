@@ -1,5 +1,6 @@
 //! Event logs against the real tools: a log written by `lcm-logger` (C core) is replayed by our `file://`
-//! provider, and a log we write through `file://...?mode=w` is read by the real `lcm.EventLog`.
+//! provider, a log we write through `file://...?mode=w` is read by the real `lcm.EventLog`, and the real
+//! `lcm-logplayer` plays a log we wrote onto udpm, where we receive it.
 
 #![allow(clippy::unwrap_used, reason = "a test fails loudly on the first bad value")]
 
@@ -147,5 +148,50 @@ fn read_only_log_refuses_publish() {
     );
     let missing = Lcm::new(&format!("file://{}/nope.lcmlog", dir.display())).unwrap_err();
     assert!(missing.to_string().contains("nope.lcmlog"), "{missing}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn lcm_logplayer_plays_our_log_to_us() {
+    require_loopback_multicast();
+    let url = test_url(7607);
+    let dir = temp_dir("logplayer");
+    let log_path = dir.join("ours_for_player.lcmlog");
+    let big = pattern(RGBD_BYTES, 8);
+    {
+        let writer = Lcm::new(&format!("file://{}?mode=w", log_path.display())).unwrap();
+        for _ in 0..3 {
+            writer.publish("PLAYED_SMALL", b"hello").unwrap();
+            writer.publish("PLAYED_BIG", &big).unwrap();
+        }
+    }
+    let lcm = Lcm::new(&url).unwrap();
+    let sub = lcm.subscribe("PLAYED_.*").unwrap();
+    let mut command = Command::new(lcm_tool("lcm-logplayer"));
+    command
+        .arg(format!("--lcm-url={url}"))
+        .arg("--speed=1")
+        .arg(&log_path);
+    let mut player = Peer::spawn("lcm-logplayer", command);
+    let (mut small, mut large) = (0, 0);
+    while small + large < 6 {
+        let Ok(m) = sub.recv_timeout(Duration::from_secs(10)) else {
+            break;
+        };
+        match m.channel.as_ref() {
+            "PLAYED_SMALL" if m.payload.as_ref() == b"hello" => small += 1,
+            "PLAYED_BIG" if m.payload.as_ref() == big.as_slice() => large += 1,
+            other => panic!("unexpected or corrupted message on {other}"),
+        }
+    }
+    // UDP may lose a burst under load; at least one of each must arrive intact.
+    assert!(
+        small >= 1 && large >= 1,
+        "lcm-logplayer delivered {small} small and {large} big messages"
+    );
+    assert!(
+        player.wait_success(Duration::from_secs(20)),
+        "lcm-logplayer failed on our log"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
