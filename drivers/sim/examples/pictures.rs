@@ -351,7 +351,7 @@ fn run() -> Result<(), String> {
     let out =
         PathBuf::from(get("--out").ok_or("usage: pictures --out DIR [--seed N] [--width W --height H]")?);
     let seed: u64 = get("--seed")
-        .map_or(Ok(3), |s| s.parse())
+        .map_or(Ok(4), |s| s.parse())
         .map_err(|e| format!("--seed: {e}"))?;
     let width: u32 = get("--width")
         .map_or(Ok(320), |s| s.parse())
