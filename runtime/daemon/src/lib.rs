@@ -4,5 +4,6 @@
 //! bounded stages, status. Not for: algorithms (they live in `lookaround_map`, `lookaround_plan` and take
 //! plain data) or wire formats (`lcm_types`, `lookaround_lcm`).
 
+pub mod ingest;
 pub mod pose;
 pub mod sync;

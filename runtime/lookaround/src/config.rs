@@ -22,6 +22,8 @@ pub struct Config {
     pub ports: PortsSection,
     /// Pairing of frames, detections and odometry.
     pub sync: SyncConfig,
+    /// The semantic voxel map.
+    pub map: lookaround_map::MapConfig,
     /// The simulated robot of `lookaround sim` and `lookaround demo`.
     pub sim: SimConfig,
 }

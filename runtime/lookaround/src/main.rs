@@ -2,6 +2,8 @@
 //! no algorithm lives here.
 
 mod config;
+mod map;
+mod pipeline;
 mod sim;
 mod spy;
 mod types;
@@ -22,6 +24,8 @@ enum Command {
     Types(types::Args),
     /// Run the simulated robot: publish RGB-D, odometry and detections, follow goals.
     Sim(sim::Args),
+    /// Build the semantic map from an LCM URL (a log or live) and write its snapshot.
+    Map(map::Args),
     /// Decode live traffic or a log: a table of channels, or one JSON object per message.
     Spy(spy::Args),
 }
@@ -31,5 +35,6 @@ fn main() -> anyhow::Result<()> {
         Command::Types(args) => types::run(&args),
         Command::Spy(args) => spy::run(&args),
         Command::Sim(args) => sim::run(&args),
+        Command::Map(args) => map::run(&args),
     }
 }

@@ -1,0 +1,181 @@
+//! The input half of the daemon, shared by `lookaround run` and `lookaround map`: ports → synchroniser →
+//! semantic map.
+
+use std::time::{Duration, Instant};
+
+use lcm_types::lookaround::{Detections, Odometry, RgbdFrame};
+use lookaround_daemon::ingest::Ingest;
+use lookaround_daemon::sync::{SyncConfig, Synchroniser};
+use lookaround_map::{FrameStats, SemanticMap};
+use lookaround_ports::{InputPort, PortError, Ports};
+
+use crate::config::Config;
+
+/// Counters of the input half beyond the synchroniser's own.
+#[derive(Debug, Default, Clone)]
+pub struct InputCounters {
+    pub frames_received: u64,
+    pub detections_received: u64,
+    pub odometry_received: u64,
+    pub frames_fused: u64,
+    /// Frames the map or the conversion refused, by STATUS counter name.
+    pub rejected: std::collections::BTreeMap<&'static str, u64>,
+    /// The last refusal, for the logs and STATUS.
+    pub last_rejection: Option<String>,
+}
+
+/// Ports, synchroniser, conversion buffers and the map.
+#[derive(Debug)]
+pub struct Inputs {
+    rgbd: InputPort<RgbdFrame>,
+    odometry: InputPort<Odometry>,
+    detections: InputPort<Detections>,
+    ended: [bool; 3],
+    pub sync: Synchroniser,
+    ingest: Ingest,
+    pub map: SemanticMap,
+    pub counters: InputCounters,
+    clock: Instant,
+    /// Per-frame fusion time, for STATUS latencies (nanoseconds, newest last, bounded).
+    pub fuse_ns: std::collections::VecDeque<u64>,
+    /// Frame arrival to map updated, nanoseconds (newest last, bounded).
+    pub arrival_to_fused_ns: std::collections::VecDeque<u64>,
+    arrivals: std::collections::VecDeque<(i64, Instant)>,
+}
+
+/// Samples kept for latency percentiles.
+pub const LATENCY_WINDOW: usize = 512;
+
+fn push_bounded(q: &mut std::collections::VecDeque<u64>, v: u64) {
+    if q.len() >= LATENCY_WINDOW {
+        q.pop_front();
+    }
+    q.push_back(v);
+}
+
+impl Inputs {
+    pub fn open(ports: &mut Ports, config: &Config, sync: SyncConfig) -> anyhow::Result<Self> {
+        let map = SemanticMap::new(config.map.clone()).map_err(|e| anyhow::anyhow!("in [map]: {e}"))?;
+        let p = &config.ports;
+        Ok(Self {
+            rgbd: ports.input("/lookaround/rgbd:i", &p.rgbd)?,
+            odometry: ports.input("/lookaround/odometry:i", &p.odometry)?,
+            detections: ports.input("/lookaround/detections:i", &p.detections)?,
+            ended: [false; 3],
+            sync: Synchroniser::new(sync),
+            ingest: Ingest::for_map(&map),
+            map,
+            counters: InputCounters::default(),
+            clock: Instant::now(),
+            fuse_ns: Default::default(),
+            arrival_to_fused_ns: Default::default(),
+            arrivals: Default::default(),
+        })
+    }
+
+    fn now_ns(&self) -> i64 {
+        i64::try_from(self.clock.elapsed().as_nanos()).unwrap_or(i64::MAX)
+    }
+
+    /// Whether every input has ended (a replayed log is over) and nothing waits.
+    pub fn finished(&self) -> bool {
+        self.ended.iter().all(|e| *e) && self.sync.pending_frames() == 0
+    }
+
+    /// Decode errors on the input ports (wrong type on a channel, truncated messages).
+    pub fn decode_errors(&self) -> u64 {
+        self.rgbd.stats().decode_errors
+            + self.odometry.stats().decode_errors
+            + self.detections.stats().decode_errors
+    }
+
+    /// Takes what has arrived (waiting up to `wait` for a frame), fuses every frame that is ready, and
+    /// returns the stats of the frames fused.
+    pub fn pump(&mut self, wait: Duration) -> Result<Vec<FrameStats>, PortError> {
+        loop {
+            match self.odometry.recv(Duration::ZERO) {
+                Ok(Some(o)) => {
+                    self.counters.odometry_received += 1;
+                    self.sync.push_odometry(&o);
+                }
+                Ok(None) => break,
+                Err(PortError::Ended { .. }) => {
+                    self.ended[1] = true;
+                    break;
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        loop {
+            match self.detections.recv(Duration::ZERO) {
+                Ok(Some(d)) => {
+                    self.counters.detections_received += 1;
+                    let now = self.now_ns();
+                    self.sync.push_detections(d, now);
+                }
+                Ok(None) => break,
+                Err(PortError::Ended { .. }) => {
+                    self.ended[2] = true;
+                    break;
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        let wait = if self.ended[0] { Duration::ZERO } else { wait };
+        match self.rgbd.recv(wait) {
+            Ok(Some(frame)) => {
+                self.counters.frames_received += 1;
+                let now = self.now_ns();
+                if self.arrivals.len() >= 64 {
+                    self.arrivals.pop_front();
+                }
+                self.arrivals.push_back((frame.sequence, Instant::now()));
+                self.sync.push_frame(frame, now);
+            }
+            Ok(None) => {}
+            Err(PortError::Ended { .. }) => self.ended[0] = true,
+            Err(e) => return Err(e),
+        }
+        // A finished log: let the last frames through their deadline instead of waiting for it.
+        let now = if self.ended.iter().all(|e| *e) {
+            i64::MAX / 2
+        } else {
+            self.now_ns()
+        };
+        let mut fused = Vec::new();
+        while let Some(synced) = self.sync.poll(now) {
+            let started = Instant::now();
+            match self.ingest.fuse(&mut self.map, &synced) {
+                Ok(stats) => {
+                    self.counters.frames_fused += 1;
+                    push_bounded(&mut self.fuse_ns, started.elapsed().as_nanos() as u64);
+                    if let Some(i) = self
+                        .arrivals
+                        .iter()
+                        .position(|(s, _)| *s == synced.frame.sequence)
+                    {
+                        let (_, arrived) = self.arrivals[i];
+                        push_bounded(&mut self.arrival_to_fused_ns, arrived.elapsed().as_nanos() as u64);
+                    }
+                    fused.push(stats);
+                }
+                Err(e) => {
+                    *self.counters.rejected.entry(e.counter()).or_default() += 1;
+                    self.counters.last_rejection = Some(e.to_string());
+                }
+            }
+        }
+        Ok(fused)
+    }
+}
+
+/// The `p`-th percentile (0..=100) of `samples`, nearest rank; 0 when empty.
+pub fn percentile(samples: &std::collections::VecDeque<u64>, p: f64) -> u64 {
+    if samples.is_empty() {
+        return 0;
+    }
+    let mut sorted: Vec<u64> = samples.iter().copied().collect();
+    sorted.sort_unstable();
+    let rank = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
