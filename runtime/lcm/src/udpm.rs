@@ -125,6 +125,8 @@ impl Udpm {
         // One lock for the whole message: fragments stay contiguous and sequence numbers unique.
         let mut sender = self.sender.lock().unwrap_or_else(PoisonError::into_inner);
         let datagrams = wire::datagrams(sender.seqno, channel, payload)?;
+        // Spent even if a send fails below, so a half-sent message never shares its number with the next.
+        sender.seqno = sender.seqno.wrapping_add(1);
         let mut sent = 0u64;
         for part in datagrams {
             let nul = [0u8];
@@ -153,7 +155,6 @@ impl Udpm {
             }
             sent += 1;
         }
-        sender.seqno = sender.seqno.wrapping_add(1);
         drop(sender);
         self.counters.messages_published.fetch_add(1, Ordering::Relaxed);
         self.counters.datagrams_sent.fetch_add(sent, Ordering::Relaxed);
