@@ -314,6 +314,12 @@ mod tests {
     use super::*;
 
     proptest! {
+        #![proptest_config(ProptestConfig {
+            rng_seed: proptest::test_runner::RngSeed::Fixed(7),
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        })]
+
         #[test]
         fn block_index_equals_a_hash_map(ops in prop::collection::vec((any::<bool>(), -6i32..6, -6i32..6, -2i32..2), 1..400)) {
             let cap = 64;

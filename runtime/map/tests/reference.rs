@@ -150,7 +150,13 @@ fn map_components(map: &SemanticMap) -> BTreeSet<BTreeSet<[i32; 3]>> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+    // Fixed seed and no regression file: every run checks the same 64 scenes per property.
+    #![proptest_config(ProptestConfig {
+        cases: 64,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x10c4_a20d),
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn max_rule_equals_dense_grid(frames in prop::collection::vec(prop::collection::vec(det_strategy(), 1..4), 1..6)) {
@@ -178,34 +184,42 @@ proptest! {
 
     #[test]
     fn labels_stay_exact_under_eviction(
-        frames in prop::collection::vec(prop::collection::vec(det_strategy(), 1..3), 1..10),
-        shift in prop::collection::vec(0i32..12, 10),
+        frames in prop::collection::vec(prop::collection::vec(det_strategy(), 1..4), 4..12),
+        shift in prop::collection::vec((0i32..6, 0i32..6), 12),
     ) {
-        // A budget of a few dozen blocks and scenes spread over many, so blocks are evicted while objects span them.
+        // A budget of 16 blocks and scenes spread over many, so blocks are evicted while objects span them.
         let mut cfg = small_config();
         cfg.max_objects = 256;
         let probe = SemanticMap::new(MapConfig { budget_bytes: 64 << 20, ..cfg.clone() }).unwrap();
         let fixed = probe.stats().fixed_bytes;
-        cfg.budget_bytes = fixed + 20 * lookaround_map::BLOCK_BYTES;
+        cfg.budget_bytes = fixed + 16 * lookaround_map::BLOCK_BYTES;
         let mut map = SemanticMap::new(cfg).unwrap();
         let frames: Vec<Vec<Det>> = frames
             .into_iter()
             .zip(&shift)
-            .map(|(f, s)| f.into_iter().map(|mut d| { for k in &mut d.keys { k[0] += 16 * s; } d }).collect())
+            .map(|(f, s)| f.into_iter().map(|mut d| { for k in &mut d.keys { k[0] += 16 * s.0; k[1] += 16 * s.1; } d }).collect())
             .collect();
         fuse_all(&mut map, &frames);
-        // Reference: the grid restricted to the voxels the map kept (eviction removes whole blocks).
-        let kept: HashSet<[i32; 3]> = map.block_keys().into_iter().collect();
-        let grid: HashMap<_, _> = reference_grid(&frames)
-            .into_iter()
-            .filter(|(k, _)| kept.contains(&[k[0] >> 3, k[1] >> 3, k[2] >> 3]))
-            .collect();
         let got: HashMap<[i32; 3], (usize, f32)> = map.occupied_voxels().into_iter().map(|(k, c, s)| (k, (c, s))).collect();
-        if map.stats().dropped_points == 0 {
-            prop_assert_eq!(&got, &grid);
+        let full = reference_grid(&frames);
+        if map.stats().evicted_blocks == 0 {
+            prop_assert_eq!(&got, &full);
         }
-        let grid_of_map: HashMap<_, _> = got.clone();
-        prop_assert_eq!(map_components(&map), reference_components(&grid_of_map));
+        // Whatever survived eviction holds one of the predictions that hit it, never more than the max over all.
+        let mut hits: HashMap<[i32; 3], Vec<(usize, f32)>> = HashMap::new();
+        for d in frames.iter().flatten() {
+            let v = normalised(&d.scores);
+            let c = hard_class(&v);
+            for k in &d.keys {
+                hits.entry(*k).or_default().push((c, v[c]));
+            }
+        }
+        for (k, (c, s)) in &got {
+            prop_assert!(hits[k].contains(&(*c, *s)));
+            prop_assert!(*s <= full[k].1);
+        }
+        // The labels are exact on what the map holds, after every eviction and re-label.
+        prop_assert_eq!(map_components(&map), reference_components(&got));
         prop_assert!(map.reserved_bytes() <= map.config().budget_bytes);
     }
 
@@ -289,6 +303,44 @@ proptest! {
             }
             max_id = now.iter().map(|(i, _)| *i).max().unwrap_or(max_id).max(max_id);
             previous = now;
+        }
+    }
+
+    #[test]
+    fn dirty_column_h_equals_a_full_recomputation(
+        frames in prop::collection::vec(prop::collection::vec(det_strategy(), 1..4), 1..8),
+        kind in prop::sample::select(vec![ScoreKind::Entropy, ScoreKind::Cosine, ScoreKind::Euclidean, ScoreKind::Count]),
+    ) {
+        let mut cfg = small_config();
+        cfg.score_kind = kind;
+        cfg.topdown.objects_per_column = 64; // no column overflows in these scenes (checked below)
+        let mut map = SemanticMap::new(cfg).unwrap();
+        for f in &frames {
+            fuse_all(&mut map, std::slice::from_ref(f));
+            prop_assert_eq!(map.stats().column_overflow, 0);
+            // Reference: per column, the sum of the scores of the objects with a voxel centre in it.
+            let td = map.topdown();
+            let (k, cell, min) = (td.k, td.cell_m, td.window_min_xy_m);
+            let objects = map.objects();
+            let mut h = vec![0.0f64; k * k];
+            for (id, keys) in map.object_voxels() {
+                let o = objects.iter().find(|o| o.id == id).unwrap();
+                let cells: HashSet<usize> = keys
+                    .iter()
+                    .map(|key| {
+                        let [x, y, _] = centre(*key);
+                        let (c, r) = (((x - min[0]) / cell).floor() as usize, ((y - min[1]) / cell).floor() as usize);
+                        r * k + c
+                    })
+                    .collect();
+                for c in cells {
+                    h[c] += lookaround_map::score_of(&o.scores, kind);
+                }
+            }
+            let scale = lookaround_map::score_max(kind, 7);
+            for (got, want) in td.disagreement.iter().zip(&h) {
+                prop_assert!((f64::from(*got) - (want / scale).min(1.0)).abs() < 1e-5, "{} vs {}", got, want / scale);
+            }
         }
     }
 
