@@ -516,3 +516,55 @@ mod tests {
         assert!(a.overlaps(&b, 0.5));
     }
 }
+
+#[cfg(test)]
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn footprint() -> impl Strategy<Value = Footprint> {
+        prop_oneof![
+            (
+                -3.0..3.0f64,
+                -3.0..3.0f64,
+                0.05..2.0f64,
+                0.05..2.0f64,
+                -3.2..3.2f64
+            )
+                .prop_map(|(cx_m, cy_m, hx_m, hy_m, yaw_rad)| Footprint::Rect {
+                    cx_m,
+                    cy_m,
+                    hx_m,
+                    hy_m,
+                    yaw_rad
+                }),
+            (-3.0..3.0f64, -3.0..3.0f64, 0.05..2.0f64).prop_map(|(cx_m, cy_m, radius_m)| Footprint::Disk {
+                cx_m,
+                cy_m,
+                radius_m
+            }),
+        ]
+    }
+
+    proptest! {
+        /// The analytic span agrees with sampling the ray and testing containment.
+        #[test]
+        fn span_matches_sampling(f in footprint(), ox in -6.0..6.0f64, oy in -6.0..6.0f64, a in -3.2..3.2f64, scale in 0.3..2.0f64) {
+            let dir = [scale * a.cos(), scale * a.sin()];
+            let span = f.span([ox, oy], dir);
+            let dt = 0.002;
+            for i in 0..6000 {
+                let t = f64::from(i) * dt;
+                let p = [ox + t * dir[0], oy + t * dir[1]];
+                let inside = f.signed_distance(p) < -1e-6;
+                let in_span = span.is_some_and(|s| t > s.t_in + 1e-6 && t < s.t_out - 1e-6);
+                if inside {
+                    prop_assert!(span.is_some_and(|s| t >= s.t_in - 1e-9 && t <= s.t_out + 1e-9), "t {t} inside but outside span {span:?}");
+                }
+                if in_span {
+                    prop_assert!(f.signed_distance(p) <= 1e-6, "t {t} in span {span:?} but outside the footprint");
+                }
+            }
+        }
+    }
+}

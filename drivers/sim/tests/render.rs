@@ -317,3 +317,94 @@ fn appearance_domains_shift_colour_but_not_geometry() {
         / fa.rgb8.len() as f64;
     assert!(diff > 10.0, "mean colour difference {diff}");
 }
+
+/// A plain per-pixel reference: every pixel's 3D ray against every solid, floor and ceiling.
+fn reference_depth_and_id(scene: &Scene, cam: &CameraConfig, pose: Pose2) -> (Vec<f64>, Vec<u16>) {
+    let k = cam.intrinsics();
+    let (s, c) = pose.yaw_rad.sin_cos();
+    let origin = pose.transform([cam.forward_offset_m, 0.0]);
+    let solids: Vec<(&Prism, u16)> = scene
+        .walls
+        .iter()
+        .map(|w| (w, 0))
+        .chain(
+            scene
+                .objects
+                .iter()
+                .flat_map(|o| o.parts.iter().map(move |p| (&p.prism, o.instance_id))),
+        )
+        .collect();
+    let mut depth = Vec::new();
+    let mut ids = Vec::new();
+    for v in 0..k.height {
+        for u in 0..k.width {
+            let x = (f64::from(u) + 0.5 - k.cx) / k.fx;
+            let y = (f64::from(v) + 0.5 - k.cy) / k.fy;
+            // Ray p(t) = origin + t (forward + x right) - t y up; t is the z-depth.
+            let dir = [c + x * s, s - x * c];
+            let mut best = f64::INFINITY;
+            let mut id = 0;
+            if y > 0.0 {
+                best = cam.height_m / y;
+            } else if y < 0.0 {
+                best = (cam.height_m - scene.wall_height_m) / y;
+            }
+            for (prism, owner) in &solids {
+                let Some(span) = prism.footprint.span(origin, dir) else {
+                    continue;
+                };
+                let (mut lo, mut hi) = (span.t_in.max(0.01), span.t_out);
+                if y != 0.0 {
+                    let a = (cam.height_m - prism.z1_m) / y;
+                    let b = (cam.height_m - prism.z0_m) / y;
+                    lo = lo.max(a.min(b));
+                    hi = hi.min(a.max(b));
+                } else if cam.height_m < prism.z0_m || cam.height_m > prism.z1_m {
+                    continue;
+                }
+                if lo <= hi && lo < best {
+                    best = lo;
+                    id = *owner;
+                }
+            }
+            depth.push(best);
+            ids.push(id);
+        }
+    }
+    (depth, ids)
+}
+
+#[test]
+fn column_ray_casting_matches_a_per_pixel_reference() {
+    let cfg = SceneConfig::default();
+    let mut compared = 0usize;
+    let mut id_mismatch = 0usize;
+    for seed in [1_100_010u64, 1_100_011, 1_100_012] {
+        let scene = Scene::generate(seed, &cfg).unwrap();
+        let mut cam = CameraConfig::preset(CameraPreset::D455, 64, 48);
+        cam.noise.enabled = false;
+        for k in 0..6 {
+            let pose = Pose2::new(scene.start.x_m, scene.start.y_m, f64::from(k) * 1.05);
+            let (frame, _) = render(&scene, &cam, pose);
+            let (depth, ids) = reference_depth_and_id(&scene, &cam, pose);
+            for (i, (d_ref, id_ref)) in depth.iter().zip(&ids).enumerate() {
+                let d = f64::from(frame.depth_z16[i]) * frame.depth_scale_m;
+                if *d_ref >= cam.min_depth_m && *d_ref <= cam.max_depth_m {
+                    assert!(
+                        (d - d_ref).abs() <= 0.0006,
+                        "seed {seed} view {k} pixel {i}: {d} (id {}) vs reference {d_ref} (id {id_ref}) pose {pose:?}",
+                        frame.instance_id[i]
+                    );
+                    compared += 1;
+                    id_mismatch += usize::from(frame.instance_id[i] != *id_ref);
+                }
+            }
+        }
+    }
+    assert!(compared > 15_000, "{compared} pixels compared");
+    // Exact ties between touching solids may resolve differently; anything more is a bug.
+    assert!(
+        id_mismatch * 1000 <= compared,
+        "{id_mismatch} of {compared} instance ids differ"
+    );
+}
