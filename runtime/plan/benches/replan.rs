@@ -124,7 +124,10 @@ fn percentile_pass(grid: &Grid, pairs: &[(Pose2, Point2)]) {
 
 fn bench(c: &mut Criterion) {
     let (grid, pairs) = scene();
-    percentile_pass(&grid, &pairs);
+    // Under `cargo test --benches` (no `--bench` argument) only criterion's one-shot check runs.
+    if std::env::args().any(|a| a == "--bench") {
+        percentile_pass(&grid, &pairs);
+    }
     let config = PlannerConfig::default();
     let planner = Planner::new(&grid, config.clone()).expect("valid config");
     let mut group = c.benchmark_group("replan_25m_home");

@@ -125,6 +125,14 @@ pub enum PlanError {
         /// The configured limit.
         max_m: f64,
     },
+    /// The goal lies in the start's component yet no path was found: a bug, reported rather than hidden.
+    #[error("no path to ({x_m:.3}, {y_m:.3}) m although it is in the start's component (a planner bug)")]
+    NoPath {
+        /// Goal x in the map frame.
+        x_m: f64,
+        /// Goal y in the map frame.
+        y_m: f64,
+    },
     /// No frontier cluster of at least the minimum size is reachable.
     #[error("no reachable frontier: {clusters} clusters of at least {min_cells} cells, none reachable")]
     NoFrontier {

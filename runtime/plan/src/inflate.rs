@@ -260,6 +260,60 @@ xxxxxxxxxxx";
     }
 
     #[test]
+    fn components_match_a_flood_fill() {
+        let mut state = 777u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) as u32
+        };
+        for _ in 0..40 {
+            let (w, h) = (1 + next() as usize % 30, 1 + next() as usize % 30);
+            let traversable: Vec<bool> = (0..w * h).map(|_| next() % 3 != 0).collect();
+            let g = *Grid::filled(w, h, 1.0, Point2::new(0.0, 0.0), Cell::Free)
+                .unwrap()
+                .geometry();
+            let labels = label_components(&g, &traversable);
+            for a in 0..w * h {
+                assert_eq!(labels[a] == 0, !traversable[a]);
+                if !traversable[a] {
+                    continue;
+                }
+                // Flood fill from a; same label exactly on the cells it reaches.
+                let mut seen = vec![false; w * h];
+                let mut stack = vec![a];
+                seen[a] = true;
+                while let Some(i) = stack.pop() {
+                    let (x, y) = (i % w, i / w);
+                    let mut near = Vec::new();
+                    if x > 0 {
+                        near.push(i - 1);
+                    }
+                    if x + 1 < w {
+                        near.push(i + 1);
+                    }
+                    if y > 0 {
+                        near.push(i - w);
+                    }
+                    if y + 1 < h {
+                        near.push(i + w);
+                    }
+                    for j in near {
+                        if traversable[j] && !seen[j] {
+                            seen[j] = true;
+                            stack.push(j);
+                        }
+                    }
+                }
+                for b in 0..w * h {
+                    assert_eq!(seen[b], traversable[b] && labels[b] == labels[a]);
+                }
+            }
+        }
+    }
+
+    #[test]
     fn unknown_is_never_traversable_and_components_split_at_walls() {
         let grid = Grid::from_ascii(
             "\

@@ -367,7 +367,7 @@ impl Planner {
         } else {
             start_point
         };
-        let (mut waypoints, search) = self.search_from(from, start_cell, goal_point);
+        let (mut waypoints, search) = self.search_from(from, start_cell, goal_point)?;
         if start_escaped {
             waypoints.insert(0, start_point);
         }
@@ -384,9 +384,14 @@ impl Planner {
     }
 
     /// Search between two points of the same component, `from` in a traversable cell.
-    fn search_from(&self, from: Point2, from_cell: CellIx, goal: Point2) -> (Vec<Point2>, Search) {
+    fn search_from(
+        &self,
+        from: Point2,
+        from_cell: CellIx,
+        goal: Point2,
+    ) -> Result<(Vec<Point2>, Search), PlanError> {
         if self.segment_is_clear(from, goal) {
-            return (vec![from, goal], Search::Direct);
+            return Ok((vec![from, goal], Search::Direct));
         }
         let g = &self.geometry;
         let label = self.label_of(from_cell);
@@ -395,15 +400,14 @@ impl Planner {
         let (start_id, goal_id) = (n, n + 1);
         let (s, t) = (g.to_cell_coords(from), g.to_cell_coords(goal));
         let cost_to = |p: [f64; 2], q: [f64; 2]| edge_cost((q[0] - p[0]).hypot(q[1] - p[1]) * g.resolution_m);
-        // Edges from a query point to the corner nodes it sees; tangency at the corner end applies.
+        // Edges from a query point to the corner nodes it sees. No tangency pruning here: a query point can
+        // sit in a corner's quadrant one cell off the corner, where the continuous argument does not hold.
         let query_edges = |p: [f64; 2]| -> Vec<Option<u64>> {
             nodes
                 .iter()
                 .map(|node| {
                     let c = centre(node.cell);
-                    let v = [c[0] - p[0], c[1] - p[1]];
-                    (node.label == label && node.tangent(v) && segment_clear(g, &self.traversable, p, c))
-                        .then(|| cost_to(p, c))
+                    (node.label == label && segment_clear(g, &self.traversable, p, c)).then(|| cost_to(p, c))
                 })
                 .collect()
         };
@@ -441,7 +445,7 @@ impl Planner {
             .shortest_path_with(start_id, goal_id, successors, heuristic);
         if let Some((ids, _)) = found {
             let corner_nodes = ids.len().saturating_sub(2);
-            let points = ids
+            let mut points: Vec<Point2> = ids
                 .iter()
                 .map(|&id| match id {
                     i if i == start_id => from,
@@ -449,56 +453,148 @@ impl Planner {
                     i => g.center_of(nodes[i].cell),
                 })
                 .collect();
-            return (points, Search::VisibilityGraph { corner_nodes });
+            let directions: Vec<u8> = ids
+                .iter()
+                .map(|&id| if id < n { nodes[id].directions } else { 0 })
+                .collect();
+            self.tighten(&mut points, &directions);
+            return Ok((self.shortcut(&points), Search::VisibilityGraph { corner_nodes }));
         }
-        (self.grid_fallback(from, from_cell, goal), Search::GridFallback)
+        match self.grid_fallback(from, from_cell, goal) {
+            Some(points) => Ok((points, Search::GridFallback)),
+            None => Err(PlanError::NoPath {
+                x_m: goal.x_m,
+                y_m: goal.y_m,
+            }),
+        }
     }
 
-    /// 8-connected A* over traversable cells (no corner cutting), shortcut by line of sight.
-    fn grid_fallback(&self, from: Point2, from_cell: CellIx, goal: Point2) -> Vec<Point2> {
-        let g = &self.geometry;
-        let goal_cell = g.cell_at(goal).unwrap_or(from_cell);
-        let ok = |x: i64, y: i64| g.contains(x, y) && self.traversable[y as usize * g.width + x as usize];
-        const STRAIGHT: u64 = 10_000;
-        const DIAGONAL: u64 = 14_143; // ⌈√2 · 10 000⌉: never shorter than the true length
-        let successors = |&(x, y): &(i64, i64)| -> Vec<((i64, i64), u64)> {
-            let mut out = Vec::with_capacity(8);
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    if (dx, dy) == (0, 0) || !ok(x + dx, y + dy) {
-                        continue;
+    /// Slides each corner node of a path towards its obstacle corner, one diagonal cell at a time, while that
+    /// shortens the path and both of its segments stay clear. Nodes sit where a disc robot clears the corner along both axes (so nodes
+    /// of one side see each other); the path itself may bend closer, on the rounded corner.
+    fn tighten(&self, points: &mut [Point2], directions: &[u8]) {
+        const DIAGONALS: [(f64, f64); 4] = [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)];
+        let step_m = self.geometry.resolution_m;
+        let max_steps = ((self.config.robot_radius_m + self.config.corner_offset_m) / step_m).ceil() as usize;
+        for i in 1..points.len().saturating_sub(1) {
+            for (bit, &(dx, dy)) in DIAGONALS.iter().enumerate() {
+                if directions[i] & (1 << bit) == 0 {
+                    continue;
+                }
+                for _ in 0..max_steps {
+                    let moved = Point2::new(points[i].x_m - dx * step_m, points[i].y_m - dy * step_m);
+                    let local = |p: Point2| points[i - 1].distance_m(p) + p.distance_m(points[i + 1]);
+                    let shorter = local(moved) < local(points[i]);
+                    if !(shorter
+                        && self.segment_is_clear(points[i - 1], moved)
+                        && self.segment_is_clear(moved, points[i + 1]))
+                    {
+                        break;
                     }
-                    if dx != 0 && dy != 0 {
-                        if ok(x + dx, y) && ok(x, y + dy) {
-                            out.push(((x + dx, y + dy), DIAGONAL));
-                        }
-                    } else {
-                        out.push(((x + dx, y + dy), STRAIGHT));
-                    }
+                    points[i] = moved;
                 }
             }
-            out
+        }
+    }
+
+    /// Greedy line-of-sight shortcut: from each kept point, on to the farthest later point it sees.
+    fn shortcut(&self, points: &[Point2]) -> Vec<Point2> {
+        let mut out = Vec::with_capacity(points.len());
+        let Some(&first) = points.first() else {
+            return out;
         };
-        let (gx, gy) = (goal_cell.0 as i64, goal_cell.1 as i64);
-        let heuristic = |&(x, y): &(i64, i64)| {
+        out.push(first);
+        let mut i = 0;
+        while i + 1 < points.len() {
+            let mut j = points.len() - 1;
+            while j > i + 1 && !self.segment_is_clear(points[i], points[j]) {
+                j -= 1;
+            }
+            out.push(points[j]);
+            i = j;
+        }
+        out
+    }
+
+    /// 8-connected A* over traversable cells (no corner cutting) with flat arrays for costs and parents
+    /// (octile heuristic, exact on an open grid, so admissible). The cell sequence, start to goal.
+    fn grid_astar(&self, from: CellIx, to: CellIx) -> Option<Vec<CellIx>> {
+        use std::cmp::Reverse;
+        use std::collections::BinaryHeap;
+        const STRAIGHT: u64 = 10_000;
+        const DIAGONAL: u64 = 14_143; // ⌈√2 · 10 000⌉: never shorter than the true length
+        let g = &self.geometry;
+        let (w, h) = (g.width as i64, g.height as i64);
+        let ok =
+            |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && self.traversable[(y * w + x) as usize];
+        let (gx, gy) = (to.0 as i64, to.1 as i64);
+        let heuristic = |x: i64, y: i64| {
             let (ax, ay) = ((x - gx).unsigned_abs(), (y - gy).unsigned_abs());
-            // Octile distance: exact for an open grid, so admissible.
             STRAIGHT * ax.max(ay) + (DIAGONAL - STRAIGHT) * ax.min(ay)
         };
-        let start = (from_cell.0 as i64, from_cell.1 as i64);
-        let Some((cells, _)) = pathfinding::prelude::astar(&start, successors, heuristic, |&c| c == (gx, gy))
-        else {
-            // Same component by construction, so unreachable only if the labels and the search disagree.
-            return vec![from, goal];
-        };
+        let mut cost = vec![u64::MAX; g.len()];
+        let mut parent = vec![u32::MAX; g.len()];
+        let mut heap = BinaryHeap::new();
+        let (start, goal) = (g.index(from), g.index(to));
+        cost[start] = 0;
+        heap.push(Reverse((heuristic(from.0 as i64, from.1 as i64), 0u64, start)));
+        while let Some(Reverse((_, c, i))) = heap.pop() {
+            if i == goal {
+                let mut cells = vec![g.cell_of_index(goal)];
+                let mut at = goal;
+                while at != start {
+                    at = parent[at] as usize;
+                    cells.push(g.cell_of_index(at));
+                }
+                cells.reverse();
+                return Some(cells);
+            }
+            if c > cost[i] {
+                continue;
+            }
+            let (x, y) = ((i % g.width) as i64, (i / g.width) as i64);
+            for (dx, dy) in [
+                (1, 0),
+                (-1, 0),
+                (0, 1),
+                (0, -1),
+                (1, 1),
+                (1, -1),
+                (-1, 1),
+                (-1, -1),
+            ] {
+                let (nx, ny) = (x + dx, y + dy);
+                if !ok(nx, ny) {
+                    continue;
+                }
+                let step = if dx != 0 && dy != 0 {
+                    if !(ok(x + dx, y) && ok(x, y + dy)) {
+                        continue;
+                    }
+                    DIAGONAL
+                } else {
+                    STRAIGHT
+                };
+                let j = (ny * w + nx) as usize;
+                let next = c + step;
+                if next < cost[j] {
+                    cost[j] = next;
+                    parent[j] = i as u32;
+                    heap.push(Reverse((next + heuristic(nx, ny), next, j)));
+                }
+            }
+        }
+        None
+    }
+
+    /// 8-connected grid A* over traversable cells, shortcut by line of sight.
+    fn grid_fallback(&self, from: Point2, from_cell: CellIx, goal: Point2) -> Option<Vec<Point2>> {
+        let g = &self.geometry;
+        let goal_cell = g.cell_at(goal).unwrap_or(from_cell);
+        let cells = self.grid_astar(from_cell, goal_cell)?;
         let mut dense: Vec<Point2> = Vec::with_capacity(cells.len() + 2);
         dense.push(from);
-        dense.extend(
-            cells
-                .iter()
-                .skip(1)
-                .map(|&(x, y)| g.center_of((x as usize, y as usize))),
-        );
+        dense.extend(cells.iter().skip(1).map(|&c| g.center_of(c)));
         dense.push(goal);
         // Greedy shortcut: from each kept point, go as far along the dense path as stays visible.
         let mut out = vec![from];
@@ -511,7 +607,7 @@ impl Planner {
             out.push(dense[j]);
             i = j;
         }
-        out
+        Some(out)
     }
 
     /// The raw path by 8-connected grid A* over traversable cells alone, shortcut by line of sight (the
@@ -525,7 +621,12 @@ impl Planner {
         } else {
             start_point
         };
-        let mut waypoints = self.grid_fallback(from, start_cell, goal_point);
+        let mut waypoints = self
+            .grid_fallback(from, start_cell, goal_point)
+            .ok_or(PlanError::NoPath {
+                x_m: goal_point.x_m,
+                y_m: goal_point.y_m,
+            })?;
         if start_escaped {
             waypoints.insert(0, start_point);
         }

@@ -49,7 +49,7 @@ pub(crate) struct NodeRules {
 pub(crate) struct VisibilityGraph {
     pub nodes: Vec<Node>,
     pub graph: WeightedGraph,
-    /// Convex corners found before merging.
+    /// Corners found before merging (obstacle corners and pocket corners).
     pub corners: usize,
 }
 
@@ -96,7 +96,11 @@ fn corner_nodes(grid: &Grid, traversable: &[bool], labels: &[u32], rules: &NodeR
             }
         }
     }
-    let corners = found.len();
+    let obstacle_corners = found.len();
+    let pocket = pocket_corners(&g, traversable, &found, rules);
+    let corners = obstacle_corners + pocket.len();
+    // Obstacle-corner nodes first, so a bucket shared with a pocket corner keeps the better-placed node.
+    found.extend(pocket);
     let mut merge_m = rules.merge_m.max(g.resolution_m);
     loop {
         let nodes = merge(&g, &found, labels, merge_m);
@@ -105,6 +109,61 @@ fn corner_nodes(grid: &Grid, traversable: &[bool], labels: &[u32], rules: &NodeR
         }
         merge_m *= 2.0;
     }
+}
+
+/// Convex corners of the *blocked* region itself (a traversable cell whose diagonal neighbour is blocked
+/// while the two cells beside it are traversable) that no obstacle-corner node within `radius_m +
+/// corner_offset_m + merge_m` sees. Most blocked corners are the staircase of an obstacle corner
+/// rounded by inflation and are covered by that corner's node; the rest bound pockets made by several
+/// obstacles' clearance or by the edge of the map, which no single obstacle corner describes.
+fn pocket_corners(
+    g: &GridGeometry,
+    traversable: &[bool],
+    obstacle: &[(usize, u8)],
+    rules: &NodeRules,
+) -> Vec<(usize, u8)> {
+    let (w, h) = (g.width as i64, g.height as i64);
+    let ok = |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && traversable[(y * w + x) as usize];
+    let suppress_cells = ((rules.radius_m + rules.corner_offset_m + rules.merge_m) / g.resolution_m).max(1.0);
+    // Obstacle-corner nodes bucketed by the suppression distance, so each test looks at 3 × 3 buckets.
+    let bucket = suppress_cells.ceil() as usize;
+    let (bw, bh) = (g.width.div_ceil(bucket), g.height.div_ceil(bucket));
+    let mut buckets: Vec<Vec<(usize, usize)>> = vec![Vec::new(); bw * bh];
+    for &(index, _) in obstacle {
+        let (x, y) = g.cell_of_index(index);
+        buckets[(y / bucket) * bw + x / bucket].push((x, y));
+    }
+    let near_obstacle_node = |x: usize, y: usize| {
+        let (bx, by) = (x / bucket, y / bucket);
+        (by.saturating_sub(1)..=(by + 1).min(bh - 1)).any(|cy| {
+            (bx.saturating_sub(1)..=(bx + 1).min(bw - 1)).any(|cx| {
+                buckets[cy * bw + cx].iter().any(|&(nx, ny)| {
+                    let (dx, dy) = (nx as f64 - x as f64, ny as f64 - y as f64);
+                    dx * dx + dy * dy <= suppress_cells * suppress_cells
+                        && segment_clear(g, traversable, centre((nx, ny)), centre((x, y)))
+                })
+            })
+        })
+    };
+    let mut out = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            if !ok(x, y) {
+                continue;
+            }
+            for (bit, &(dx, dy)) in DIAGONALS.iter().enumerate() {
+                // Blocked towards (−dx, −dy): the free side, and the bit, face (dx, dy).
+                if !ok(x - dx, y - dy)
+                    && ok(x - dx, y)
+                    && ok(x, y - dy)
+                    && !near_obstacle_node(x as usize, y as usize)
+                {
+                    out.push(((y * w + x) as usize, 1 << bit));
+                }
+            }
+        }
+    }
+    out
 }
 
 /// Keeps the first node per square bucket of `merge_m`, OR-ing the corner directions of those merged into
