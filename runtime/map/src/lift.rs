@@ -5,16 +5,17 @@ use nalgebra::{Isometry3, Vector3};
 use crate::input::{DepthImage, MaskView, PinholeIntrinsics};
 
 /// Erodes `mask` with a `size`×`size` square into `out` (box-sized). Pixels outside the image count as set
-/// (OpenCV's default border for `erode`), pixels inside the image but outside the box as unset.
-/// `hpass` and `counts` are scratch (box pixels and box columns).
+/// (OpenCV's default border for `erode`), pixels inside the image but outside the box as unset. Only box rows
+/// `0, row_stride, 2·row_stride, …` of `out` are computed (the rows the lifter samples); the others are 0.
+/// Both passes are AND-ing of shifted byte slices (the compiler vectorises them); `hpass` is box-sized scratch.
 pub fn erode(
     mask: &MaskView<'_>,
     image_w: u32,
     image_h: u32,
     size: u32,
+    row_stride: usize,
     out: &mut Vec<u8>,
     hpass: &mut Vec<u8>,
-    counts: &mut Vec<u32>,
 ) {
     let (w, h) = (mask.width as usize, mask.height as usize);
     out.clear();
@@ -22,68 +23,69 @@ pub fn erode(
         out.extend(mask.data.iter().map(|v| u8::from(*v != 0)));
         return;
     }
-    let r = (size / 2) as i64;
-    let (x0, y0) = (i64::from(mask.x0), i64::from(mask.y0));
-    // The window of box column i spans frame columns [x - r, x + r] clipped to the image; it must stay inside the
-    // box and be all set. In box coordinates the clipped window is [lo, hi]; any part in the image but outside the
-    // box fails.
-    let window = |i: i64, origin: i64, len: i64, image_len: i64| -> Option<(usize, usize)> {
-        let x = origin + i;
-        let lo = (x - r).max(0) - origin;
-        let hi = (x + r).min(image_len - 1) - origin;
-        (lo >= 0 && hi < len).then_some((lo as usize, hi as usize))
-    };
+    let r = (size / 2) as usize;
+    let (x0, y0) = (mask.x0 as usize, mask.y0 as usize);
+    let (iw, ih) = (image_w as usize, image_h as usize);
     hpass.clear();
-    hpass.resize(w * h, 0);
-    for row in 0..h {
-        let src = &mask.data[row * w..(row + 1) * w];
-        // Prefix counts of set pixels: the window [lo, hi] passes when all of it is set.
-        let dst = &mut hpass[row * w..(row + 1) * w];
-        let mut run = 0usize;
-        counts.clear();
-        counts.push(0);
-        for v in src {
-            run += usize::from(*v != 0);
-            counts.push(run as u32);
-        }
-        for (i, d) in dst.iter_mut().enumerate() {
-            *d = match window(i as i64, x0, w as i64, i64::from(image_w)) {
-                Some((lo, hi)) => u8::from((counts[hi + 1] - counts[lo]) as usize == hi - lo + 1),
-                None => 0,
-            };
-        }
-    }
+    hpass.extend(mask.data.iter().map(|v| u8::from(*v != 0)));
     out.resize(w * h, 0);
-    // Vertical pass with per-column prefix counts carried down the rows: counts[row][col] flattened would cost
-    // (h+1)*w; instead keep a sliding sum per column over the clipped window.
-    counts.clear();
-    counts.resize(w, 0);
-    let mut lo_prev = 0usize;
-    let mut hi_prev: isize = -1;
+    // Horizontal: out = AND over the columns i-d and i+d, d = 1..=r, of the row (written into `out`, then swapped
+    // in the vertical pass's role as its source).
     for row in 0..h {
-        let Some((lo, hi)) = window(row as i64, y0, h as i64, i64::from(image_h)) else {
-            continue;
-        };
-        // Slide the window [lo_prev, hi_prev] to [lo, hi] (both ends only move down).
-        while (hi_prev as i64) < hi as i64 {
-            hi_prev += 1;
-            let r0 = hi_prev as usize * w;
-            for (c, v) in counts.iter_mut().zip(&hpass[r0..r0 + w]) {
-                *c += u32::from(*v);
-            }
-        }
-        while lo_prev < lo {
-            if (lo_prev as isize) <= hi_prev {
-                let r0 = lo_prev * w;
-                for (c, v) in counts.iter_mut().zip(&hpass[r0..r0 + w]) {
-                    *c -= u32::from(*v);
+        let src = &hpass[row * w..(row + 1) * w];
+        let dst = &mut out[row * w..(row + 1) * w];
+        dst.copy_from_slice(src);
+        for d in 1..=r {
+            if d < w {
+                for (o, s) in dst[d..].iter_mut().zip(&src[..w - d]) {
+                    *o &= *s;
+                }
+                for (o, s) in dst[..w - d].iter_mut().zip(&src[d..]) {
+                    *o &= *s;
                 }
             }
-            lo_prev += 1;
+            // Columns whose neighbour at distance d is outside the box: unset if that neighbour is in the image.
+            for (i, o) in dst.iter_mut().enumerate().take(d.min(w)) {
+                if x0 + i >= d {
+                    *o = 0;
+                }
+            }
+            let start = w.saturating_sub(d);
+            for (i, o) in dst.iter_mut().enumerate().skip(start) {
+                if x0 + i + d < iw {
+                    *o = 0;
+                }
+            }
         }
-        let need = (hi - lo + 1) as u32;
-        for (o, c) in out[row * w..(row + 1) * w].iter_mut().zip(counts.iter()) {
-            *o = u8::from(*c == need);
+    }
+    std::mem::swap(out, hpass);
+    out.clear();
+    out.resize(w * h, 0);
+    // Vertical, only on sampled rows: AND of the horizontally eroded rows y-d and y+d, d = 1..=r.
+    for row in (0..h).step_by(row_stride.max(1)) {
+        let dst = &mut out[row * w..(row + 1) * w];
+        dst.copy_from_slice(&hpass[row * w..(row + 1) * w]);
+        for d in 1..=r {
+            for other in [row.checked_sub(d), Some(row + d)] {
+                match other {
+                    Some(o) if o < h => {
+                        for (v, s) in dst.iter_mut().zip(&hpass[o * w..(o + 1) * w]) {
+                            *v &= *s;
+                        }
+                    }
+                    // Outside the box: unset when inside the image, ignored when outside it.
+                    Some(o) => {
+                        if y0 + o < ih {
+                            dst.fill(0);
+                        }
+                    }
+                    None => {
+                        if y0 + row >= d {
+                            dst.fill(0);
+                        }
+                    }
+                }
+            }
         }
     }
 }
@@ -206,15 +208,21 @@ mod tests {
             (iw, ih, x0, y0, w, h) in (4u32..24, 4u32..24).prop_flat_map(|(iw, ih)| (Just(iw), Just(ih), 0..iw, 0..ih))
                 .prop_flat_map(|(iw, ih, x0, y0)| (Just(iw), Just(ih), Just(x0), Just(y0), 1..=iw - x0, 1..=ih - y0)),
             size in prop::sample::select(vec![0u32, 1, 3, 5, 7]),
+            stride in 1usize..4,
             seed in any::<u64>(),
         ) {
             let mut s = seed | 1;
             let data: Vec<u8> = (0..w * h).map(|_| { s ^= s << 13; s ^= s >> 7; s ^= s << 17; u8::from(s % 5 != 0) }).collect();
             let mask = MaskView { x0, y0, width: w, height: h, data: &data };
-            let (mut out, mut hp, mut counts) = (Vec::new(), Vec::new(), Vec::new());
-            erode(&mask, iw, ih, size, &mut out, &mut hp, &mut counts);
+            let (mut out, mut hp) = (Vec::new(), Vec::new());
+            erode(&mask, iw, ih, size, stride, &mut out, &mut hp);
             let expected = if size <= 1 { data.iter().map(|v| u8::from(*v != 0)).collect() } else { reference(&mask, iw, ih, size) };
-            prop_assert_eq!(out, expected);
+            // Rows the lifter samples must match the definition (with no erosion every row is copied).
+            let rows: Vec<usize> = if size <= 1 { (0..h as usize).collect() } else { (0..h as usize).step_by(stride).collect() };
+            for row in rows {
+                let span = row * w as usize..(row + 1) * w as usize;
+                prop_assert_eq!(&out[span.clone()], &expected[span]);
+            }
         }
     }
 }

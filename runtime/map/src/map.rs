@@ -64,6 +64,8 @@ pub struct FrameStats {
 pub struct MapStats {
     /// Frames fused.
     pub frames: u64,
+    /// `stamp_ns` of the last frame fused (0 before the first).
+    pub last_stamp_ns: i64,
     /// Blocks in use.
     pub blocks_in_use: usize,
     /// Blocks the pool holds.
@@ -149,7 +151,6 @@ pub struct SemanticMap {
     explored: ExploredGrid,
     eroded: Vec<u8>,
     hpass: Vec<u8>,
-    counts: Vec<u32>,
     keys: Vec<[i32; 3]>,
     touched: Vec<u32>,
     changed: Vec<u32>,
@@ -188,7 +189,6 @@ impl SemanticMap {
         let objects = ObjectPool::new(config.max_objects, config.num_classes, config.samples_per_object);
         let stride = config.lift_stride_px as usize;
         let max_keys = config.max_image_pixels.div_ceil(stride * stride);
-        let width_cap = MAX_IMAGE_WIDTH as usize + 1;
         let mut map = Self {
             voxels: VoxelPool::new(0),
             objects,
@@ -196,7 +196,6 @@ impl SemanticMap {
             explored,
             eroded: Vec::with_capacity(config.max_image_pixels),
             hpass: Vec::with_capacity(config.max_image_pixels),
-            counts: Vec::with_capacity(width_cap),
             keys: Vec::with_capacity(max_keys),
             touched: Vec::with_capacity(max_keys),
             changed: Vec::with_capacity(max_keys),
@@ -244,7 +243,6 @@ impl SemanticMap {
             + self.explored.reserved_bytes()
             + self.eroded.capacity()
             + self.hpass.capacity()
-            + 4 * self.counts.capacity()
             + 12 * self.keys.capacity()
             + 4 * (self.touched.capacity()
                 + self.changed.capacity()
@@ -287,6 +285,7 @@ impl SemanticMap {
         }
         self.seq += 1;
         self.stats.frames += 1;
+        self.stats.last_stamp_ns = frame.stamp_ns;
         if self.agent.is_none() {
             self.robot_m = frame.world_from_camera.translation.vector;
         }
@@ -410,18 +409,18 @@ impl SemanticMap {
     fn lift_detection(&mut self, frame: &Frame<'_>, det: &crate::input::Detection<'_>, lifter: &Lifter) {
         let d = &frame.depth;
         let m = &det.mask;
+        let stride = self.config.lift_stride_px as usize;
         erode(
             m,
             d.width,
             d.height,
             self.config.erosion_px,
+            stride,
             &mut self.eroded,
             &mut self.hpass,
-            &mut self.counts,
         );
         self.keys.clear();
         let inv = 1.0 / self.config.voxel_size_m;
-        let stride = self.config.lift_stride_px as usize;
         let (w, h) = (m.width as usize, m.height as usize);
         let mut last = [i32::MIN; 3];
         for row in (0..h).step_by(stride) {
