@@ -87,7 +87,7 @@ impl Default for DetectorConfig {
             view_harmonics: 3,
             hard_view_share: 0.3,
             view_confusion: 0.7,
-            geometric_confusion: 0.35,
+            geometric_confusion: 0.6,
             instance_confusion_max: 0.15,
             miss_gain: 0.7,
             view_miss: 0.2,

@@ -266,3 +266,71 @@ fn scores_are_normalised_and_masks_follow_the_object() {
         "boundary noise changes most masks ({perfect} exact)"
     );
 }
+
+#[test]
+fn truncation_and_occlusion_lower_recall_and_raise_confusion() {
+    // [easy, hard] counts of (visible targets, detected, detected with the right class).
+    let mut trunc = [[0usize; 3]; 2];
+    let mut occl = [[0usize; 3]; 2];
+    for f in frames() {
+        for t in &f.truth {
+            let Some(class) = t.kind.class() else { continue };
+            if t.visible_px < 40 || t.distance_m > 4.0 {
+                continue;
+            }
+            let det = f.detections.iter().find(|d| d.gt_instance_id == t.instance_id);
+            let row = [
+                1,
+                usize::from(det.is_some()),
+                usize::from(det.is_some_and(|d| usize::from(d.class_id) == class.id())),
+            ];
+            let occluded = 1.0 - f64::from(t.visible_px) / f64::from(t.amodal_px);
+            for (bins, value, easy, hard) in [
+                (&mut trunc, t.truncation, 0.05, 0.4),
+                (&mut occl, occluded, 0.05, 0.4),
+            ] {
+                let bin = if value < easy {
+                    Some(0)
+                } else if value > hard {
+                    Some(1)
+                } else {
+                    None
+                };
+                if let Some(b) = bin {
+                    for k in 0..3 {
+                        bins[b][k] += row[k];
+                    }
+                }
+            }
+        }
+    }
+    for (name, bins) in [("truncation", trunc), ("occlusion", occl)] {
+        let recall = |b: [usize; 3]| b[1] as f64 / b[0] as f64;
+        let accuracy = |b: [usize; 3]| b[2] as f64 / b[1] as f64;
+        println!(
+            "{name}: low {:?} recall {:.3} accuracy {:.3}; high {:?} recall {:.3} accuracy {:.3}",
+            bins[0],
+            recall(bins[0]),
+            accuracy(bins[0]),
+            bins[1],
+            recall(bins[1]),
+            accuracy(bins[1])
+        );
+    }
+    for (name, bins) in [("truncation", trunc), ("occlusion", occl)] {
+        let recall = |b: [usize; 3]| b[1] as f64 / b[0] as f64;
+        let accuracy = |b: [usize; 3]| b[2] as f64 / b[1] as f64;
+        assert!(
+            bins[0][0] > 100 && bins[1][0] > 50,
+            "{name}: too few views {bins:?}"
+        );
+        assert!(
+            recall(bins[0]) > recall(bins[1]) + 0.05,
+            "{name}: recall does not fall"
+        );
+        assert!(
+            accuracy(bins[0]) > accuracy(bins[1]),
+            "{name}: accuracy does not fall"
+        );
+    }
+}
