@@ -21,7 +21,8 @@ pub struct Intrinsics {
     pub fx: f64,
     /// Focal length along y (px).
     pub fy: f64,
-    /// Principal point x (px, pixel centres at +0.5).
+    /// Principal point x (px); pixel `u`'s centre is at coordinate `u` (OpenCV convention), so the
+    /// image spans -0.5 ..= width - 0.5.
     pub cx: f64,
     /// Principal point y (px).
     pub cy: f64,
@@ -31,12 +32,13 @@ impl Intrinsics {
     /// The camera-frame point seen at pixel centre `(u, v)` at z-depth `depth_m`.
     #[must_use]
     pub fn back_project(&self, u: u32, v: u32, depth_m: f64) -> Point3<f64> {
-        let x = (f64::from(u) + 0.5 - self.cx) / self.fx;
-        let y = (f64::from(v) + 0.5 - self.cy) / self.fy;
+        let x = (f64::from(u) - self.cx) / self.fx;
+        let y = (f64::from(v) - self.cy) / self.fy;
         Point3::new(x * depth_m, y * depth_m, depth_m)
     }
 
-    /// The (continuous) pixel coordinates of a camera-frame point in front of the camera.
+    /// The (continuous) pixel coordinates of a camera-frame point in front of the camera; pixel
+    /// `u` covers `u - 0.5 .. u + 0.5`.
     #[must_use]
     pub fn project(&self, p: &Point3<f64>) -> Option<[f64; 2]> {
         (p.z > 1e-9).then(|| [self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy])
@@ -252,8 +254,8 @@ impl CameraConfig {
             height: self.height,
             fx,
             fy,
-            cx: w / 2.0,
-            cy: h / 2.0,
+            cx: w / 2.0 - 0.5,
+            cy: h / 2.0 - 0.5,
         }
     }
 

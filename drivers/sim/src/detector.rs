@@ -547,11 +547,12 @@ fn truncation(
         let dy = p[1] - cam[1];
         let z = (c * dx + s * dy).max(0.05);
         let x = s * dx - c * dy;
-        let u = k.fx * x / z + k.cx;
+        // Shifted by half a pixel so the image spans 0 ..= width.
+        let u = k.fx * x / z + k.cx + 0.5;
         u0 = u0.min(u);
         u1 = u1.max(u);
         for h in [0.0, size_m[2]] {
-            let v = k.fy * (camera.height_m - h) / z + k.cy;
+            let v = k.fy * (camera.height_m - h) / z + k.cy + 0.5;
             v0 = v0.min(v);
             v1 = v1.max(v);
         }

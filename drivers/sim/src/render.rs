@@ -204,7 +204,7 @@ impl Renderer {
         self.column_start.clear();
         self.columns.clear();
         for u in 0..w {
-            let x = (u as f64 + 0.5 - k.cx) / k.fx;
+            let x = (u as f64 - k.cx) / k.fx;
             let dir = [forward[0] + x * right[0], forward[1] + x * right[1]];
             let start = self.spans.len();
             self.column_start.push(start);
@@ -244,7 +244,7 @@ impl Renderer {
 
         // Pass 2, row by row (so writes are sequential): the nearest hit along each pixel's ray.
         for v in 0..h {
-            let y = (v as f64 + 0.5 - k.cy) / k.fy;
+            let y = (v as f64 - k.cy) / k.fy;
             let recip_y = if y.abs() > 1e-12 { 1.0 / y } else { 0.0 };
             for (u, column) in self.columns.iter().enumerate() {
                 let col = &self.spans[column.start..column.end];
@@ -339,8 +339,8 @@ impl Renderer {
                 // Over t in [a, b] the rays through [z0, z1] have y in [min (hc-z1)/t, max (hc-z0)/t].
                 let y_lo = ((hc - s.z1) / a).min((hc - s.z1) / b);
                 let y_hi = ((hc - s.z0) / a).max((hc - s.z0) / b);
-                let v0 = ((y_lo * k.fy + k.cy - 0.5).ceil() as i64).max(0);
-                let v1 = ((y_hi * k.fy + k.cy - 0.5).floor() as i64).min(h - 1);
+                let v0 = ((y_lo * k.fy + k.cy).ceil() as i64).max(0);
+                let v1 = ((y_hi * k.fy + k.cy).floor() as i64).min(h - 1);
                 if v1 >= v0 {
                     self.amodal_scratch.push((s.owner, v0 as u32, v1 as u32));
                 }

@@ -105,7 +105,7 @@ fn depth_of_a_known_wall_and_floor() {
     }
     // Bottom row sees the floor: z-depth = camera height / ray slope.
     let v = k.height - 1;
-    let y = (f64::from(v) + 0.5 - k.cy) / k.fy;
+    let y = (f64::from(v) - k.cy) / k.fy;
     let d = frame.depth_m(32, v).unwrap();
     assert!(
         (d - cam.height_m / y).abs() <= 0.001,
@@ -338,8 +338,8 @@ fn reference_depth_and_id(scene: &Scene, cam: &CameraConfig, pose: Pose2) -> (Ve
     let mut ids = Vec::new();
     for v in 0..k.height {
         for u in 0..k.width {
-            let x = (f64::from(u) + 0.5 - k.cx) / k.fx;
-            let y = (f64::from(v) + 0.5 - k.cy) / k.fy;
+            let x = (f64::from(u) - k.cx) / k.fx;
+            let y = (f64::from(v) - k.cy) / k.fy;
             // Ray p(t) = origin + t (forward + x right) - t y up; t is the z-depth.
             let dir = [c + x * s, s - x * c];
             let mut best = f64::INFINITY;

@@ -206,6 +206,7 @@ pub fn lookaround_cases() -> Vec<Case> {
         origin_xy_m: [-0.4, -0.4],
         num_cells: len(&cells),
         disagreement: cells,
+        explored: (0..64).map(|i| (i % 3) as f32 * 0.5).collect(),
         num_objects: 2,
         objects: vec![object(1, 0), object(2, 5)],
     };

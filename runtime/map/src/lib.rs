@@ -28,6 +28,7 @@ mod voxels;
 pub use config::{ExploredConfig, MapConfig, RewardConfig, ScoreKind, TopDownConfig};
 pub use error::MapError;
 pub use input::{DepthImage, Detection, Frame, MAX_TRANSLATION_M, MaskView, PinholeIntrinsics};
+pub use map::{CELL_FREE, CELL_OCCUPIED, CELL_UNKNOWN, ExploredView};
 pub use map::{
     FrameStats, MAX_IMAGE_WIDTH, MapStats, ObjectSummary, PointDetection, RewardMark, Rewards, SemanticMap,
     TopDownMaps, score_max, score_of,

@@ -90,6 +90,14 @@ pub fn erode(
     }
 }
 
+/// `x.floor()` as an integer without the libm call (x86-64 without SSE4.1 has no floor instruction); saturates
+/// like `as` for values beyond the range.
+#[inline]
+pub fn floor_i64(x: f64) -> i64 {
+    let i = x as i64;
+    if (i as f64) > x { i - 1 } else { i }
+}
+
 /// Per-frame constants for lifting pixels to world points.
 #[derive(Debug, Clone, Copy)]
 pub struct Lifter {
@@ -194,6 +202,26 @@ mod tests {
             }
         }
         out
+    }
+
+    #[test]
+    fn floor_i64_equals_floor() {
+        for x in [
+            -2.5,
+            -2.0,
+            -1e-12,
+            -0.0,
+            0.0,
+            1e-12,
+            0.999_999,
+            1.0,
+            7.5,
+            -7.5,
+            1e9 + 0.5,
+            -1e9 - 0.5,
+        ] {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
     }
 
     proptest! {

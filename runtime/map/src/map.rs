@@ -7,7 +7,7 @@ use nalgebra::{Isometry3, Vector3};
 use crate::config::{MapConfig, ScoreKind};
 use crate::error::MapError;
 use crate::input::{Frame, MAX_TRANSLATION_M, validate_frame, validate_pose};
-use crate::lift::{Lifter, erode};
+use crate::lift::{Lifter, erode, floor_i64};
 use crate::objects::{ObjectPool, Scores};
 use crate::topdown::{ColumnGrid, ExploredGrid, FREE, OCCUPIED};
 use crate::voxels::{
@@ -436,9 +436,9 @@ impl SemanticMap {
                     continue;
                 };
                 let key = [
-                    (p.x * inv).floor() as i32,
-                    (p.y * inv).floor() as i32,
-                    (p.z * inv).floor() as i32,
+                    floor_i64(p.x * inv) as i32,
+                    floor_i64(p.y * inv) as i32,
+                    floor_i64(p.z * inv) as i32,
                 ];
                 if key != last {
                     if self.keys.len() == self.keys.capacity() {
@@ -1376,4 +1376,55 @@ fn top_two(p: &[f64], background: usize) -> (f64, f64) {
         }
     }
     (a, b)
+}
+
+/// A read-only view of the explored grid (free / occupied / unknown cells), for planners.
+#[derive(Debug, Clone, Copy)]
+pub struct ExploredView<'a> {
+    /// Cells per side.
+    pub side: usize,
+    /// Cell edge, metres.
+    pub cell_m: f64,
+    /// World x, y of the grid's min corner, metres.
+    pub min_xy_m: [f64; 2],
+    /// Row-major cell states (`CELL_UNKNOWN`, `CELL_FREE`, `CELL_OCCUPIED`), row = y index.
+    pub state: &'a [u8],
+}
+
+impl ExploredView<'_> {
+    /// The state of cell column `i`, row `j`; `None` outside the grid.
+    pub fn get(&self, i: i64, j: i64) -> Option<u8> {
+        let side = self.side as i64;
+        ((0..side).contains(&i) && (0..side).contains(&j)).then(|| self.state[(j * side + i) as usize])
+    }
+
+    /// The state of the cell holding world point (x, y); `None` outside the grid.
+    pub fn at_m(&self, x_m: f64, y_m: f64) -> Option<u8> {
+        let i = ((x_m - self.min_xy_m[0]) / self.cell_m).floor();
+        let j = ((y_m - self.min_xy_m[1]) / self.cell_m).floor();
+        if i.is_finite() && j.is_finite() {
+            self.get(i as i64, j as i64)
+        } else {
+            None
+        }
+    }
+}
+
+/// Explored-grid cell never seen.
+pub const CELL_UNKNOWN: u8 = crate::topdown::UNKNOWN;
+/// Explored-grid cell seen empty (floor).
+pub const CELL_FREE: u8 = FREE;
+/// Explored-grid cell seen blocked (points in the obstacle height band).
+pub const CELL_OCCUPIED: u8 = OCCUPIED;
+
+impl SemanticMap {
+    /// The explored grid as planners read it.
+    pub fn explored_view(&self) -> ExploredView<'_> {
+        ExploredView {
+            side: self.explored.side,
+            cell_m: self.explored.cell_m,
+            min_xy_m: self.explored.min_xy_m,
+            state: &self.explored.state,
+        }
+    }
 }

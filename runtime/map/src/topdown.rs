@@ -1,6 +1,7 @@
 //! World-fixed top-down grids: object columns (for H and Semantic Curiosity) and explored cells (for M and
 //! coverage). Both cover a fixed square allocated once; whatever falls outside is ignored and counted.
 
+use crate::lift::floor_i64;
 use crate::voxels::NONE;
 
 /// Explored cell states.
@@ -81,10 +82,10 @@ impl ColumnGrid {
     /// Column holding world point (x, y), if inside the grid.
     #[inline]
     pub fn column_of(&self, x_m: f64, y_m: f64) -> Option<u32> {
-        let i = ((x_m - self.min_xy_m[0]) / self.cell_m).floor();
-        let j = ((y_m - self.min_xy_m[1]) / self.cell_m).floor();
-        let side = self.side as f64;
-        (i >= 0.0 && j >= 0.0 && i < side && j < side).then(|| (j as usize * self.side + i as usize) as u32)
+        let i = floor_i64((x_m - self.min_xy_m[0]) / self.cell_m);
+        let j = floor_i64((y_m - self.min_xy_m[1]) / self.cell_m);
+        let side = self.side as i64;
+        (i >= 0 && j >= 0 && i < side && j < side).then(|| (j * side + i) as u32)
     }
 
     /// Flags a column for recomputing its H.
@@ -197,10 +198,10 @@ impl ExploredGrid {
     /// Cell index of world point (x, y), if inside.
     #[inline]
     pub fn cell_of(&self, x_m: f64, y_m: f64) -> Option<usize> {
-        let i = ((x_m - self.min_xy_m[0]) / self.cell_m).floor();
-        let j = ((y_m - self.min_xy_m[1]) / self.cell_m).floor();
-        let side = self.side as f64;
-        (i >= 0.0 && j >= 0.0 && i < side && j < side).then(|| j as usize * self.side + i as usize)
+        let i = floor_i64((x_m - self.min_xy_m[0]) / self.cell_m);
+        let j = floor_i64((y_m - self.min_xy_m[1]) / self.cell_m);
+        let side = self.side as i64;
+        (i >= 0 && j >= 0 && i < side && j < side).then(|| (j * side + i) as usize)
     }
 
     /// Raises a cell to `state` (UNKNOWN < FREE < OCCUPIED; never lowers). Returns true if it was unknown.

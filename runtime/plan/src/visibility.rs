@@ -146,9 +146,24 @@ fn pocket_corners(
         })
     };
     let mut out = Vec::new();
+    let all_ok = vec![true; g.width];
     for y in 0..h {
+        let row = |yy: i64| {
+            if yy >= 0 && yy < h {
+                &traversable[yy as usize * g.width..(yy as usize + 1) * g.width]
+            } else {
+                &all_ok[..0]
+            }
+        };
+        let (below, here, above) = (row(y - 1), row(y), row(y + 1));
         for x in 0..w {
-            if !ok(x, y) {
+            let xu = x as usize;
+            if !here[xu] {
+                continue;
+            }
+            // Fast path: all four diagonal neighbours traversable (outside counts as blocked).
+            let diag_ok = |r: &[bool]| xu > 0 && xu + 1 < r.len() && r[xu - 1] && r[xu + 1];
+            if diag_ok(below) && diag_ok(above) {
                 continue;
             }
             for (bit, &(dx, dy)) in DIAGONALS.iter().enumerate() {
@@ -156,7 +171,7 @@ fn pocket_corners(
                 if !ok(x - dx, y - dy)
                     && ok(x - dx, y)
                     && ok(x, y - dy)
-                    && !near_obstacle_node(x as usize, y as usize)
+                    && !near_obstacle_node(xu, y as usize)
                 {
                     out.push(((y * w + x) as usize, 1 << bit));
                 }
