@@ -19,6 +19,7 @@ pub mod detector;
 pub mod error;
 pub mod geometry;
 pub mod render;
+pub mod picture;
 pub mod rng;
 pub mod robot;
 pub mod scene;

@@ -24,6 +24,8 @@ pub struct Config {
     pub sync: SyncConfig,
     /// The semantic voxel map.
     pub map: lookaround_map::MapConfig,
+    /// Policy, planner, replanning and reporting of `lookaround run`.
+    pub daemon: crate::daemon::DaemonConfig,
     /// The simulated robot of `lookaround sim` and `lookaround demo`.
     pub sim: SimConfig,
 }

@@ -2,6 +2,8 @@
 //! no algorithm lives here.
 
 mod config;
+mod daemon;
+mod demo;
 mod map;
 mod pipeline;
 mod sim;
@@ -20,6 +22,10 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Simulator and daemon together on one test scene: progress, a summary, a picture and a map snapshot.
+    Demo(demo::Args),
+    /// The daemon: frames, odometry and detections in; semantic map, policy and planner; goals out.
+    Run(daemon::Args),
     /// List our LCM types with their fingerprints.
     Types(types::Args),
     /// Run the simulated robot: publish RGB-D, odometry and detections, follow goals.
@@ -32,6 +38,8 @@ enum Command {
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
+        Command::Demo(args) => demo::run(&args),
+        Command::Run(args) => daemon::run(&args),
         Command::Types(args) => types::run(&args),
         Command::Spy(args) => spy::run(&args),
         Command::Sim(args) => sim::run(&args),

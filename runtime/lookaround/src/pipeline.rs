@@ -35,6 +35,8 @@ pub struct Inputs {
     ingest: Ingest,
     pub map: SemanticMap,
     pub counters: InputCounters,
+    /// The robot base at the last fused frame, odometry frame.
+    pub last_pose: Option<nalgebra::Isometry3<f64>>,
     clock: Instant,
     /// Per-frame fusion time, for STATUS latencies (nanoseconds, newest last, bounded).
     pub fuse_ns: std::collections::VecDeque<u64>,
@@ -66,6 +68,7 @@ impl Inputs {
             ingest: Ingest::for_map(&map),
             map,
             counters: InputCounters::default(),
+            last_pose: None,
             clock: Instant::now(),
             fuse_ns: Default::default(),
             arrival_to_fused_ns: Default::default(),
@@ -148,6 +151,7 @@ impl Inputs {
             match self.ingest.fuse(&mut self.map, &synced) {
                 Ok(stats) => {
                     self.counters.frames_fused += 1;
+                    self.last_pose = Some(synced.odom_from_base);
                     push_bounded(&mut self.fuse_ns, started.elapsed().as_nanos() as u64);
                     if let Some(i) = self
                         .arrivals

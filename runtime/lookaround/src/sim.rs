@@ -120,7 +120,8 @@ impl Driver {
                 _ => Action::TurnRight,
             },
             Walk::Goals => match &mut self.follower {
-                Some(f) if !f.is_done() => f.next_action(&sim.robot().pose(), sim.robot().config()),
+                // Goals are in the odometry frame, so the robot follows them by its odometry, as a real one does.
+                Some(f) if !f.is_done() => f.next_action(&sim.robot().odom(), sim.robot().config()),
                 // No goal yet, or the last one reached: look around in place until the next one.
                 _ => Action::TurnLeft,
             },

@@ -184,6 +184,19 @@ pub fn frontier_goal(
     start: Pose2,
     config: &FrontierConfig,
 ) -> Result<FrontierGoal, PlanError> {
+    frontier_goal_avoiding(grid, planner, start, config, &[])
+}
+
+/// [`frontier_goal`] without goals within `approach_m` of any point of `avoid`: the places a robot has
+/// already reached while their frontier stayed (it cannot be seen from there — under the camera, behind
+/// furniture), which would otherwise be chosen again and again.
+pub fn frontier_goal_avoiding(
+    grid: &Grid,
+    planner: &Planner,
+    start: Pose2,
+    config: &FrontierConfig,
+    avoid: &[Point2],
+) -> Result<FrontierGoal, PlanError> {
     let clusters = frontier_clusters(grid);
     let field = DistanceField::new(planner, start.position())?;
     let g = *grid.geometry();
@@ -206,6 +219,10 @@ pub fn frontier_goal(
                     let c = (x as usize, y as usize);
                     let d_anchor = g.center_of(c).distance_m(anchor);
                     if d_anchor > config.approach_m || field.distance_m(c).is_none() {
+                        continue;
+                    }
+                    let centre = g.center_of(c);
+                    if avoid.iter().any(|a| a.distance_m(centre) < config.approach_m) {
                         continue;
                     }
                     let d_rep = g.center_of(c).distance_m(g.center_of(cluster.representative));

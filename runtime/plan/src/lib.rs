@@ -28,7 +28,9 @@ pub mod synthetic;
 mod visibility;
 
 pub use error::{ConfigError, GridError, PlanError};
-pub use frontier::{FrontierCluster, FrontierConfig, FrontierGoal, frontier_clusters, frontier_goal};
+pub use frontier::{
+    FrontierCluster, FrontierConfig, FrontierGoal, frontier_clusters, frontier_goal, frontier_goal_avoiding,
+};
 pub use geodesic::DistanceField;
 pub use graph::{COST_UNITS_PER_M, WeightedGraph, edge_cost, heuristic_cost};
 pub use grid::{Cell, CellIx, Grid, GridGeometry, MAX_CELLS, Point2, Pose2};

@@ -1,0 +1,658 @@
+//! `lookaround run`: the daemon. Frames in, semantic map, policy, planner, goals out.
+//!
+//! One thread: each turn of the loop takes what arrived on the input ports (waiting a few milliseconds for
+//! a frame), fuses every frame that is ready, counts steps from the robot's motion, replans when it is
+//! time, and publishes GOAL, STATUS (1 Hz) and DISAGREEMENT (low rate). Work that cannot keep up is dropped
+//! at the input queues (oldest first, counted), never queued without bound.
+
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::f64::consts::{PI, TAU};
+use std::time::{Duration, Instant};
+
+use lcm_types::lookaround::{Counter, DisagreementMap, Goal, ObjectSummary, StageLatency, Status};
+use lookaround_map::{CELL_FREE, CELL_OCCUPIED, ExploredView};
+use lookaround_plan::{Cell, FrontierConfig, Grid, Planner, PlannerConfig, Point2, Pose2, RandomConfig, RandomGoals};
+use lookaround_policy::{OnnxPolicy, PolicyInput};
+use lookaround_ports::{OutputPort, Ports};
+use serde::Deserialize;
+
+use crate::config::Config;
+use crate::pipeline::{Inputs, percentile};
+
+/// Which policy chooses the long-term goals.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum PolicyKind {
+    /// The exported policy network (`model_path`), run with tract: Look Around or a learned baseline.
+    Onnx,
+    /// A random reachable goal (the paper's Random baseline).
+    Random,
+    /// Classical frontier exploration (Yamauchi 1997).
+    Frontier,
+}
+
+impl PolicyKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Onnx => "onnx",
+            Self::Random => "random",
+            Self::Frontier => "frontier",
+        }
+    }
+}
+
+/// `[daemon]`: when to replan, with what, and how often to report.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DaemonConfig {
+    /// Which policy chooses goals.
+    pub policy: PolicyKind,
+    /// The ONNX policy network (for `policy = "onnx"`), relative to the working directory.
+    pub model_path: PathBuf,
+    /// Ask the policy for a new goal after this many steps (paper: N_replanning = 40).
+    pub replan_steps: u32,
+    /// One step is this much travelled distance, metres (the paper's forward step: 0.25)...
+    pub step_distance_m: f64,
+    /// ...or this much turning, degrees (the paper's turn: 10)...
+    pub step_turn_deg: f64,
+    /// ...or this much time, seconds (0 = steps are motion only).
+    pub step_period_s: f64,
+    /// The goal counts as reached within this distance, metres.
+    pub goal_reached_m: f64,
+    /// Side of the square of explored space around the robot the planner works in, metres.
+    pub plan_window_m: f64,
+    /// The camera cannot see the floor close to the base (under 1.4 m for the paper's camera at 0.88 m),
+    /// so the planner takes unknown cells within this radius of where the robot has been as free; cells
+    /// seen occupied stay occupied. Metres; 0 turns it off.
+    pub assume_free_radius_m: f64,
+    /// STATUS period, seconds.
+    pub status_period_s: f64,
+    /// DISAGREEMENT period, seconds (H and M for people and plots).
+    pub disagreement_period_s: f64,
+    /// The visibility-graph planner.
+    pub planner: PlannerConfig,
+    /// Frontier exploration (for `policy = "frontier"`).
+    pub frontier: FrontierConfig,
+    /// Random goals (for `policy = "random"`).
+    pub random: RandomConfig,
+}
+
+impl Default for DaemonConfig {
+    fn default() -> Self {
+        Self {
+            policy: PolicyKind::Frontier,
+            model_path: PathBuf::from("models/policies/untrained.onnx"),
+            replan_steps: 40,
+            step_distance_m: 0.25,
+            step_turn_deg: 10.0,
+            step_period_s: 0.0,
+            goal_reached_m: 0.35,
+            plan_window_m: 25.6,
+            assume_free_radius_m: 0.8,
+            status_period_s: 1.0,
+            disagreement_period_s: 5.0,
+            planner: PlannerConfig::default(),
+            frontier: FrontierConfig::default(),
+            random: RandomConfig::default(),
+        }
+    }
+}
+
+impl DaemonConfig {
+    /// Checks every value; the error names the key.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        let positive = [
+            ("daemon.step_distance_m", self.step_distance_m),
+            ("daemon.step_turn_deg", self.step_turn_deg),
+            ("daemon.goal_reached_m", self.goal_reached_m),
+            ("daemon.status_period_s", self.status_period_s),
+            ("daemon.disagreement_period_s", self.disagreement_period_s),
+        ];
+        anyhow::ensure!(
+            self.assume_free_radius_m.is_finite() && (0.0..=3.0).contains(&self.assume_free_radius_m),
+            "daemon.assume_free_radius_m = {}: expected 0 to 3 metres",
+            self.assume_free_radius_m
+        );
+        for (key, v) in positive {
+            anyhow::ensure!(v.is_finite() && v > 0.0, "{key} = {v}: expected a finite number above 0");
+        }
+        anyhow::ensure!(
+            self.step_period_s.is_finite() && self.step_period_s >= 0.0,
+            "daemon.step_period_s = {}: expected 0 (off) or a positive number of seconds",
+            self.step_period_s
+        );
+        anyhow::ensure!(
+            self.replan_steps >= 1,
+            "daemon.replan_steps = 0: expected at least 1 step between replans"
+        );
+        anyhow::ensure!(
+            self.plan_window_m.is_finite() && (2.0..=200.0).contains(&self.plan_window_m),
+            "daemon.plan_window_m = {}: expected 2 to 200 metres",
+            self.plan_window_m
+        );
+        self.planner.validate().map_err(|e| anyhow::anyhow!("in [daemon.planner]: {e}"))?;
+        self.frontier.validate().map_err(|e| anyhow::anyhow!("in [daemon.frontier]: {e}"))?;
+        Ok(())
+    }
+}
+
+enum GoalSource {
+    Onnx(Box<OnnxPolicy>),
+    Random(RandomGoals),
+    Frontier(FrontierConfig),
+}
+
+impl std::fmt::Debug for GoalSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Onnx(_) => "Onnx",
+            Self::Random(_) => "Random",
+            Self::Frontier(_) => "Frontier",
+        })
+    }
+}
+
+/// What the daemon reports about itself.
+#[derive(Debug, Default, Clone)]
+pub struct DaemonCounters {
+    pub steps: u64,
+    pub replans: u64,
+    pub replans_failed: u64,
+    pub goals_reached: u64,
+    pub paths_blocked: u64,
+    /// Messages our own output ports could not send (too large, carrier error).
+    pub send_errors: u64,
+    pub last_replan_error: Option<String>,
+    pub last_send_error: Option<String>,
+}
+
+/// A goal as the daemon chose it, for summaries and pictures.
+#[derive(Debug, Clone)]
+pub struct ChosenGoal {
+    pub goal: Point2,
+    pub path: Vec<Point2>,
+}
+
+/// The daemon's state.
+#[derive(Debug)]
+pub struct Daemon {
+    pub config: DaemonConfig,
+    pub inputs: Inputs,
+    goal_port: OutputPort<Goal>,
+    status_port: OutputPort<Status>,
+    disagreement_port: OutputPort<DisagreementMap>,
+    source: GoalSource,
+    pub counters: DaemonCounters,
+    pub goals: Vec<ChosenGoal>,
+    pub trajectory: Vec<Point2>,
+    /// Where the robot has been, at least `VISITED_SPACING_M` apart (for `assume_free_radius_m`).
+    visited: Vec<Point2>,
+    /// Goals reached (frontier goals near these are not chosen again).
+    reached: Vec<Point2>,
+    current: Option<ChosenGoal>,
+    steps_since_replan: u32,
+    /// After a failed replan, the step count at which to try again.
+    retry_at_step: u64,
+    last_pose: Option<Pose2>,
+    travelled_m: f64,
+    turned_rad: f64,
+    last_step_at: Instant,
+    next_status: Instant,
+    next_disagreement: Instant,
+    replan_ns: VecDeque<u64>,
+    policy_ns: VecDeque<u64>,
+}
+
+const MAX_KEPT_GOALS: usize = 4096;
+const MAX_TRAJECTORY: usize = 100_000;
+const VISITED_SPACING_M: f64 = 0.25;
+
+impl Daemon {
+    /// Opens the ports and loads the policy; a wrong model or config is an error here, at start.
+    pub fn new(ports: &mut Ports, config: &Config) -> anyhow::Result<Self> {
+        let d = config.daemon.clone();
+        d.validate()?;
+        let inputs = Inputs::open(ports, config, config.sync.clone())?;
+        let source = match d.policy {
+            PolicyKind::Onnx => GoalSource::Onnx(Box::new(OnnxPolicy::load(&d.model_path, config.map.topdown.k)?)),
+            PolicyKind::Random => GoalSource::Random(RandomGoals::new(d.random.clone())),
+            PolicyKind::Frontier => GoalSource::Frontier(d.frontier.clone()),
+        };
+        let p = &config.ports;
+        let now = Instant::now();
+        Ok(Self {
+            goal_port: ports.output("/lookaround/goal:o", &p.goal)?,
+            status_port: ports.output("/lookaround/status:o", &p.status)?,
+            disagreement_port: ports.output("/lookaround/disagreement:o", &p.disagreement)?,
+            config: d,
+            inputs,
+            source,
+            counters: DaemonCounters::default(),
+            goals: Vec::new(),
+            trajectory: Vec::new(),
+            visited: Vec::new(),
+            reached: Vec::new(),
+            current: None,
+            steps_since_replan: 0,
+            retry_at_step: 0,
+            last_pose: None,
+            travelled_m: 0.0,
+            turned_rad: 0.0,
+            last_step_at: now,
+            next_status: now,
+            next_disagreement: now,
+            replan_ns: VecDeque::new(),
+            policy_ns: VecDeque::new(),
+        })
+    }
+
+    /// One turn of the loop.
+    pub fn turn(&mut self, wait: Duration) -> anyhow::Result<()> {
+        let fused = self.inputs.pump(wait)?;
+        if !fused.is_empty() {
+            self.count_steps();
+            let replan = match &self.current {
+                None => self.counters.steps >= self.retry_at_step,
+                Some(_) if self.steps_since_replan >= self.config.replan_steps => true,
+                Some(goal) => {
+                    let reached = self.pose().is_some_and(|p| p.position().distance_m(goal.goal) < self.config.goal_reached_m);
+                    if reached {
+                        self.counters.goals_reached += 1;
+                        if self.reached.len() < MAX_KEPT_GOALS {
+                            self.reached.push(goal.goal);
+                        }
+                    }
+                    let blocked = !reached && path_blocked(&self.inputs.map.explored_view(), &goal.path);
+                    if blocked {
+                        self.counters.paths_blocked += 1;
+                    }
+                    reached || blocked
+                }
+            };
+            if replan {
+                self.replan();
+            }
+        }
+        let now = Instant::now();
+        if now >= self.next_status {
+            self.next_status = now + Duration::from_secs_f64(self.config.status_period_s.max(0.05));
+            let status = self.status();
+            let sent = self.status_port.send(&status);
+            self.count_send(sent, "STATUS");
+        }
+        if now >= self.next_disagreement {
+            self.next_disagreement = now + Duration::from_secs_f64(self.config.disagreement_period_s.max(0.05));
+            let map = self.disagreement();
+            let sent = self.disagreement_port.send(&map);
+            self.count_send(sent, "DISAGREEMENT");
+        }
+        Ok(())
+    }
+
+    fn count_send(&mut self, result: Result<(), lookaround_ports::PortError>, what: &str) {
+        if let Err(e) = result {
+            self.counters.send_errors += 1;
+            self.counters.last_send_error = Some(format!("cannot send {what}: {e}"));
+        }
+    }
+
+    /// Frames the input half has finished with: fused, refused by the map, or dropped by the synchroniser.
+    pub fn frames_accounted(&self) -> u64 {
+        let c = &self.inputs.counters;
+        c.frames_fused + c.rejected.values().sum::<u64>() + self.inputs.sync.counters().frames_dropped()
+    }
+
+    /// The robot's pose in the map frame, once a frame was fused.
+    pub fn pose(&self) -> Option<Pose2> {
+        self.last_pose
+    }
+
+    /// Turns the robot's motion since the last fused frame into policy steps: one per `step_distance_m`
+    /// travelled or `step_turn_deg` turned, or per `step_period_s` of time where configured.
+    fn count_steps(&mut self) {
+        let Some(odom_from_base) = self.inputs.last_pose else { return };
+        let t = odom_from_base.translation.vector;
+        let (_, _, yaw_rad) = odom_from_base.rotation.euler_angles();
+        let pose = Pose2 { x_m: t.x, y_m: t.y, yaw_rad };
+        if let Some(last) = self.last_pose {
+            self.travelled_m += last.position().distance_m(pose.position());
+            let dyaw = (pose.yaw_rad - last.yaw_rad + PI).rem_euclid(TAU) - PI;
+            self.turned_rad += dyaw.abs();
+        }
+        if self.trajectory.len() < MAX_TRAJECTORY {
+            self.trajectory.push(pose.position());
+        }
+        let far = self.visited.iter().all(|v| v.distance_m(pose.position()) >= VISITED_SPACING_M);
+        if far && self.visited.len() < MAX_TRAJECTORY {
+            self.visited.push(pose.position());
+        }
+        self.last_pose = Some(pose);
+        let (step_m, step_rad) = (self.config.step_distance_m, self.config.step_turn_deg.to_radians());
+        loop {
+            if self.travelled_m >= step_m {
+                self.travelled_m -= step_m;
+            } else if self.turned_rad >= step_rad * 0.999 {
+                self.turned_rad = (self.turned_rad - step_rad).max(0.0);
+            } else if !(self.config.step_period_s > 0.0
+                && self.last_step_at.elapsed().as_secs_f64() >= self.config.step_period_s)
+            {
+                break;
+            }
+            self.last_step_at = Instant::now();
+            self.counters.steps += 1;
+            self.steps_since_replan += 1;
+        }
+    }
+
+    /// The explored space around the robot as the planner's grid.
+    fn plan_grid(&self, centre: Point2) -> anyhow::Result<Grid> {
+        let view = self.inputs.map.explored_view();
+        let side = ((self.config.plan_window_m / view.cell_m).round() as usize).clamp(16, 4096);
+        let i0 = ((centre.x_m - view.min_xy_m[0]) / view.cell_m).floor() as i64 - side as i64 / 2;
+        let j0 = ((centre.y_m - view.min_xy_m[1]) / view.cell_m).floor() as i64 - side as i64 / 2;
+        let mut cells = Vec::with_capacity(side * side);
+        for j in j0..j0 + side as i64 {
+            for i in i0..i0 + side as i64 {
+                cells.push(match view.get(i, j) {
+                    Some(CELL_FREE) => Cell::Free,
+                    Some(CELL_OCCUPIED) => Cell::Occupied,
+                    _ => Cell::Unknown,
+                });
+            }
+        }
+        let origin = Point2::new(view.min_xy_m[0] + i0 as f64 * view.cell_m, view.min_xy_m[1] + j0 as f64 * view.cell_m);
+        let r = (self.config.assume_free_radius_m / view.cell_m).round() as i64;
+        let n = side as i64;
+        for v in self.visited.iter().chain(self.last_pose.map(|p| p.position()).as_ref()) {
+            let ci = ((v.x_m - origin.x_m) / view.cell_m).floor() as i64;
+            let cj = ((v.y_m - origin.y_m) / view.cell_m).floor() as i64;
+            for j in (cj - r).max(0)..=(cj + r).min(n - 1) {
+                for i in (ci - r).max(0)..=(ci + r).min(n - 1) {
+                    let cell = &mut cells[(j * n + i) as usize];
+                    if *cell == Cell::Unknown && (i - ci).pow(2) + (j - cj).pow(2) <= r * r {
+                        *cell = Cell::Free;
+                    }
+                }
+            }
+        }
+        Ok(Grid::new(side, side, view.cell_m, origin, cells)?)
+    }
+
+    fn replan(&mut self) {
+        let Some(start) = self.pose() else { return };
+        let started = Instant::now();
+        let result = self.choose_and_plan(start);
+        push_bounded(&mut self.replan_ns, started.elapsed().as_nanos() as u64);
+        self.steps_since_replan = 0;
+        match result {
+            Ok(chosen) => {
+                self.counters.replans += 1;
+                let goal = Goal {
+                    stamp_ns: wall_ns(),
+                    frame_id: "odom".into(),
+                    x_m: chosen.goal.x_m,
+                    y_m: chosen.goal.y_m,
+                    num_waypoints: chosen.path.len() as i32,
+                    path_xy_m: chosen.path.iter().map(|p| [p.x_m, p.y_m]).collect(),
+                    policy_name: self.config.policy.name().into(),
+                    replan_count: self.counters.replans as i64,
+                    steps_since_replan: 0,
+                };
+                let sent = self.goal_port.send(&goal);
+                self.count_send(sent, "GOAL");
+                if self.goals.len() < MAX_KEPT_GOALS {
+                    self.goals.push(chosen.clone());
+                }
+                self.current = Some(chosen);
+            }
+            Err(e) => {
+                self.counters.replans_failed += 1;
+                self.counters.last_replan_error = Some(format!("{e:#}"));
+                self.current = None;
+                // Look again after the robot has moved (or turned) one step.
+                self.retry_at_step = self.counters.steps + 1;
+            }
+        }
+    }
+
+    fn choose_and_plan(&mut self, start: Pose2) -> anyhow::Result<ChosenGoal> {
+        let grid = self.plan_grid(start.position())?;
+        let planner = Planner::new(&grid, self.config.planner.clone())?;
+        let goal = match &mut self.source {
+            GoalSource::Frontier(config) => {
+                lookaround_plan::frontier_goal_avoiding(&grid, &planner, start, config, &self.reached)?.goal
+            }
+            GoalSource::Random(random) => random.next_goal(&planner, start)?,
+            GoalSource::Onnx(policy) => {
+                let maps = self.inputs.map.topdown();
+                let t = Instant::now();
+                let g = policy.goal(&PolicyInput {
+                    disagreement: &maps.disagreement,
+                    explored: &maps.explored,
+                    yaw_rad: maps.agent_yaw_rad,
+                })?;
+                push_bounded(&mut self.policy_ns, t.elapsed().as_nanos() as u64);
+                let side_m = maps.cell_m * maps.k as f64;
+                Point2::new(
+                    maps.window_min_xy_m[0] + f64::from(g.u) * side_m,
+                    maps.window_min_xy_m[1] + f64::from(g.v) * side_m,
+                )
+            }
+        };
+        let path = planner.plan(start, goal)?;
+        let goal = path.waypoints.last().copied().unwrap_or(goal);
+        Ok(ChosenGoal { goal, path: path.waypoints })
+    }
+
+    /// The STATUS message now.
+    pub fn status(&self) -> Status {
+        let c = &self.inputs.counters;
+        let s = self.inputs.sync.counters();
+        let map = self.inputs.map.stats();
+        let mut counters: Vec<(String, u64)> = vec![
+            ("frames_received".into(), c.frames_received),
+            ("detections_received".into(), c.detections_received),
+            ("odometry_received".into(), c.odometry_received),
+            ("frames_synced".into(), s.frames_synced),
+            ("frames_depth_only".into(), s.frames_depth_only),
+            ("port_decode_errors".into(), self.inputs.decode_errors()),
+            ("steps".into(), self.counters.steps),
+            ("replans".into(), self.counters.replans),
+            ("replans_failed".into(), self.counters.replans_failed),
+            ("goals_reached".into(), self.counters.goals_reached),
+            ("paths_blocked".into(), self.counters.paths_blocked),
+            ("send_errors".into(), self.counters.send_errors),
+            ("objects".into(), map.objects as u64),
+            ("blocks_evicted".into(), map.evicted_blocks),
+        ];
+        counters.extend(s.drops().map(|(n, v)| (n.to_owned(), v)));
+        counters.extend(c.rejected.iter().map(|(n, v)| ((*n).to_owned(), *v)));
+        let dropped = s.frames_dropped() + c.rejected.values().sum::<u64>();
+        let (health, detail) = if self.counters.replans == 0 && self.counters.replans_failed > 0 {
+            (Status::HEALTH_DEGRADED, self.counters.last_replan_error.clone().unwrap_or_default())
+        } else if let Some(last) = &c.last_rejection {
+            (Status::HEALTH_DEGRADED, format!("frames rejected; last: {last}"))
+        } else if dropped > 0 {
+            (Status::HEALTH_DEGRADED, format!("{dropped} frames dropped (see the dropped_* counters)"))
+        } else {
+            (Status::HEALTH_OK, "ok".into())
+        };
+        let stage = |name: &str, q: &VecDeque<u64>| StageLatency {
+            name: name.into(),
+            p50_ns: percentile(q, 50.0) as i64,
+            p99_ns: percentile(q, 99.0) as i64,
+            samples: q.len() as i64,
+        };
+        let stages = vec![
+            stage("fuse", &self.inputs.fuse_ns),
+            stage("arrival_to_fused", &self.inputs.arrival_to_fused_ns),
+            stage("policy", &self.policy_ns),
+            stage("replan", &self.replan_ns),
+        ];
+        Status {
+            stamp_ns: wall_ns(),
+            health,
+            health_detail: detail,
+            frames_fused: c.frames_fused as i64,
+            frames_dropped: dropped as i64,
+            num_counters: counters.len() as i16,
+            counters: counters.into_iter().map(|(name, value)| Counter { name, value: value as i64 }).collect(),
+            map_used_bytes: (map.fixed_bytes + map.blocks_in_use * lookaround_map::BLOCK_BYTES) as i64,
+            map_budget_bytes: self.inputs.map.config().budget_bytes as i64,
+            queue_used_bytes: 0,
+            queue_budget_bytes: 0,
+            num_stages: stages.len() as i16,
+            stages,
+        }
+    }
+
+    /// The DISAGREEMENT message now: H and M of the policy window and every object.
+    pub fn disagreement(&self) -> DisagreementMap {
+        let maps = self.inputs.map.topdown();
+        let kind = self.inputs.map.config().score_kind;
+        let objects: Vec<ObjectSummary> = self
+            .inputs
+            .map
+            .objects()
+            .iter()
+            .map(|o| ObjectSummary {
+                id: o.id as i32,
+                class_id: o.class as i16,
+                voxel_count: o.voxels as i32,
+                bbox_min_m: o.bbox_min_m,
+                bbox_max_m: o.bbox_max_m,
+                num_views: o.observations as i32,
+                num_scores: o.mean_scores.len() as i16,
+                mean_class_scores: o.mean_scores.iter().map(|v| *v as f32).collect(),
+                disagreement: lookaround_map::score_of(&o.scores, kind) as f32,
+            })
+            .collect();
+        DisagreementMap {
+            stamp_ns: wall_ns(),
+            frame_id: "odom".into(),
+            size_cells: maps.k as i32,
+            resolution_m: maps.cell_m,
+            origin_xy_m: maps.window_min_xy_m,
+            num_cells: (maps.k * maps.k) as i32,
+            disagreement: maps.disagreement,
+            explored: maps.explored,
+            num_objects: objects.len() as i32,
+            objects,
+        }
+    }
+}
+
+fn push_bounded(q: &mut VecDeque<u64>, v: u64) {
+    if q.len() >= crate::pipeline::LATENCY_WINDOW {
+        q.pop_front();
+    }
+    q.push_back(v);
+}
+
+/// Whether a path now crosses a cell the map has seen occupied.
+fn path_blocked(view: &ExploredView<'_>, path: &[Point2]) -> bool {
+    path.windows(2).any(|w| {
+        let (a, b) = (w[0], w[1]);
+        let n = (a.distance_m(b) / (view.cell_m * 0.5)).ceil().max(1.0) as usize;
+        (0..=n).any(|k| {
+            let s = k as f64 / n as f64;
+            let x = a.x_m + (b.x_m - a.x_m) * s;
+            let y = a.y_m + (b.y_m - a.y_m) * s;
+            view.at_m(x, y) == Some(CELL_OCCUPIED)
+        })
+    })
+}
+
+pub(crate) fn wall_ns() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
+}
+
+/// Arguments of `lookaround run`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Configuration file (every section but `[sim]` is used); defaults if absent.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// LCM URL, overriding `[lcm] url`.
+    #[arg(long)]
+    pub url: Option<String>,
+    /// Policy, overriding `[daemon] policy`.
+    #[arg(long)]
+    pub policy: Option<PolicyKind>,
+    /// Stop after this many seconds (default: until SIGINT or SIGTERM, or until a replayed log ends).
+    #[arg(long)]
+    pub seconds: Option<f64>,
+    /// Seconds between the one-line health reports on stderr (0: none).
+    #[arg(long, default_value_t = 10.0)]
+    pub log_period_s: f64,
+}
+
+/// `lookaround run`: the daemon until stopped.
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    use anyhow::Context as _;
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    let mut config = Config::load_or_default(args.config.as_deref())?;
+    if let Some(url) = &args.url {
+        config.lcm.url.clone_from(url);
+    }
+    if let Some(policy) = args.policy {
+        config.daemon.policy = policy;
+    }
+    let lcm = Arc::new(
+        lookaround_lcm::Lcm::new(&config.lcm.url)
+            .with_context(|| format!("cannot open LCM URL {:?}", config.lcm.url))?,
+    );
+    let mut ports = Ports::with_lcm(lcm);
+    let mut daemon = Daemon::new(&mut ports, &config)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, Arc::clone(&stop)).context("cannot install signal handlers")?;
+    }
+    eprintln!(
+        "run: policy {}, map budget {:.0} MiB, LCM {}",
+        config.daemon.policy.name(),
+        config.map.budget_bytes as f64 / 1048576.0,
+        if config.lcm.url.is_empty() { "default URL" } else { &config.lcm.url }
+    );
+    let started = Instant::now();
+    let deadline = args.seconds.map(|s| started + Duration::from_secs_f64(s.max(0.0)));
+    let log_period = (args.log_period_s > 0.0).then(|| Duration::from_secs_f64(args.log_period_s));
+    let mut next_log = started + log_period.unwrap_or_default();
+    while !stop.load(Ordering::Relaxed) && !daemon.inputs.finished() && deadline.is_none_or(|d| Instant::now() < d) {
+        daemon.turn(Duration::from_millis(10))?;
+        if let Some(period) = log_period.filter(|_| Instant::now() >= next_log) {
+            next_log += period;
+            eprintln!("run: {}", daemon.one_line());
+        }
+    }
+    eprintln!("run: stopping; {}", daemon.one_line());
+    Ok(())
+}
+
+impl Daemon {
+    /// Health in one line, for logs.
+    pub fn one_line(&self) -> String {
+        let s = self.status();
+        format!(
+            "{} ({}); {} frames fused, {} dropped; {} objects; {} steps, {} replans ({} failed); fuse p50 {:.1} ms",
+            match s.health {
+                Status::HEALTH_OK => "ok",
+                Status::HEALTH_DEGRADED => "degraded",
+                _ => "error",
+            },
+            s.health_detail,
+            s.frames_fused,
+            s.frames_dropped,
+            self.inputs.map.stats().objects,
+            self.counters.steps,
+            self.counters.replans,
+            self.counters.replans_failed,
+            percentile(&self.inputs.fuse_ns, 50.0) as f64 / 1e6
+        )
+    }
+}
