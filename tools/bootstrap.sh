@@ -2,7 +2,12 @@
 # Installs everything the build, the demo and the tests need on a fresh machine, and checks the rest.
 # Idempotent: a second run only checks. Run as root for the system parts (apt, loopback multicast, sysctl);
 # as another user it says what is missing and how to fix it.
+#
+#   tools/bootstrap.sh              everything (tools/test.sh runs this)
+#   tools/bootstrap.sh --network    only loopback multicast and receive buffers (tools/demo.sh, as root)
 set -euo pipefail
+only_network=false
+[ "${1:-}" = "--network" ] && only_network=true
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 
@@ -10,6 +15,9 @@ say() { printf 'bootstrap: %s\n' "$*" >&2; }
 die() { say "ERROR: $*"; exit 1; }
 is_root() { [ "$(id -u)" = 0 ]; }
 
+command -v cargo >/dev/null || die "cargo not found: install Rust with rustup (https://rustup.rs); rust-toolchain.toml selects the version"
+
+if ! $only_network; then
 # --- Debian packages ------------------------------------------------------------------------------
 # javac + java: the Java interop test compiles a subscriber against the real lcm.jar.
 # iproute2: the loopback multicast route. procps: sysctl. xvfb: lcm-spy headless.
@@ -39,6 +47,7 @@ if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
     "$venv/bin/pip" install -q --disable-pip-version-check -r "$req"
     echo "$want" >"$stamp"
 fi
+fi # only_network
 
 # --- Loopback multicast ---------------------------------------------------------------------------
 # LCM's udpm provider sends to 239.255.76.67; on a machine without a multicast route (containers, CI)
@@ -62,4 +71,8 @@ if [ "$have_rmem" -lt "$want_rmem" ]; then
     is_root || die "net.core.rmem_max is $have_rmem, need $want_rmem (run: sudo sysctl -w net.core.rmem_max=$want_rmem)"
     sysctl -qw net.core.rmem_max="$want_rmem"
 fi
-say "ok: venv $venv, loopback multicast, rmem_max $(sysctl -n net.core.rmem_max)"
+if $only_network; then
+    say "ok: loopback multicast, rmem_max $(sysctl -n net.core.rmem_max)"
+else
+    say "ok: venv $venv, loopback multicast, rmem_max $(sysctl -n net.core.rmem_max)"
+fi

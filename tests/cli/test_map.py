@@ -52,8 +52,9 @@ def test_map_from_a_recorded_sim_log(lookaround_bin, tmp_path):
     explored = np.load(snap / "explored.npy")
     assert (explored > 0).mean() > 0.01, "the robot explored something"
 
-    doc = json.loads((snap / "objects.json").read_text())
-    objects = doc["objects"] if isinstance(doc, dict) else doc
+    objects = json.loads((snap / "objects.json").read_text())
+    assert isinstance(objects, list)
+    assert json.loads((snap / "map.json").read_text())["score_kind"] == "entropy"
     assert objects, "80 random steps in a home see at least one object"
     for obj in objects:
         assert OBJECT_FIELDS <= obj.keys()

@@ -97,11 +97,11 @@ fn record(o: ObjectSummary, names: &[String]) -> ObjectRecord {
     }
 }
 
+/// `map.json`: what the objects were scored with, and the map's counters when the snapshot was taken.
 #[derive(Serialize)]
-struct ObjectsFile<'a> {
+struct MapFile<'a> {
     score_kind: ScoreKind,
     stats: &'a MapStats,
-    objects: Vec<ObjectJson<'a>>,
 }
 
 #[derive(Serialize)]
@@ -119,8 +119,9 @@ struct ObjectJson<'a> {
 }
 
 impl Snapshot {
-    /// Writes `objects.json`, `disagreement.npy`, `explored.npy`, `disagreement.png` and `explored.png` into
-    /// `dir` (created if missing).
+    /// Writes `objects.json` (a list of objects), `map.json` (score kind and map counters),
+    /// `disagreement.npy`, `explored.npy`, `disagreement.png` and `explored.png` into `dir` (created if
+    /// missing).
     pub fn write_to_dir(&self, dir: &Path) -> Result<(), MapError> {
         fs::create_dir_all(dir).map_err(|source| MapError::Io {
             path: dir.to_path_buf(),
@@ -131,7 +132,7 @@ impl Snapshot {
         write_npy_f32(&dir.join("explored.npy"), &self.topdown.explored, [k, k])?;
         write_png(&dir.join("disagreement.png"), &self.topdown.disagreement, k)?;
         write_png(&dir.join("explored.png"), &self.topdown.explored, k)?;
-        let objects = self
+        let objects: Vec<ObjectJson<'_>> = self
             .objects
             .iter()
             .map(|o| ObjectJson {
@@ -151,18 +152,24 @@ impl Snapshot {
                 scores: o.scores,
             })
             .collect();
-        let file = ObjectsFile {
+        write_json(&dir.join("objects.json"), &objects)?;
+        let map = MapFile {
             score_kind: self.score_kind,
             stats: &self.stats,
-            objects,
         };
-        let path = dir.join("objects.json");
-        let json = serde_json::to_vec_pretty(&file).map_err(|source| MapError::Json {
-            path: path.clone(),
-            source,
-        })?;
-        fs::write(&path, json).map_err(|source| MapError::Io { path, source })
+        write_json(&dir.join("map.json"), &map)
     }
+}
+
+fn write_json(path: &Path, value: &impl Serialize) -> Result<(), MapError> {
+    let json = serde_json::to_vec_pretty(value).map_err(|source| MapError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    fs::write(path, json).map_err(|source| MapError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Writes a C-order little-endian float32 array in NumPy `.npy` format 1.0.

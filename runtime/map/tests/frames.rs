@@ -339,7 +339,7 @@ fn snapshot_writes_json_npy_and_png() {
     snap.write_to_dir(&dir).unwrap();
     let json: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("objects.json")).unwrap()).unwrap();
-    let objects = json["objects"].as_array().unwrap();
+    let objects = json.as_array().expect("objects.json is a list of objects");
     assert_eq!(objects.len(), snap.objects.len());
     let o = &objects[0];
     for key in [
