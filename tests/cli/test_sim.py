@@ -1,5 +1,6 @@
 """`lookaround sim` publishes what real drivers would: the real Python lcm decodes it with lcm-gen's types."""
 
+import json
 import select
 import subprocess
 import time
@@ -77,3 +78,37 @@ def test_sim_frames_decode_in_python_with_sizes_and_plausible_depth(lookaround_b
             assert 0 <= m.x0_px and m.x0_px + m.width <= dets.width
             assert 0 <= m.y0_px and m.y0_px + m.height <= dets.height
     assert n_dets > 0, "a full turn in place sees some objects"
+
+
+def test_sim_exports_ground_truth_that_matches_its_frames(lookaround_bin, lcm_py_types, tmp_path):
+    t = lcm_py_types
+    log = tmp_path / "sim.lcmlog"
+    truth = tmp_path / "truth"
+    run = subprocess.run(
+        [str(lookaround_bin), "sim", "--steps", "8", "--walk", "spin", "--rate-hz", "0",
+         "--url", f"file://{log}?mode=w", "--truth-dir", str(truth)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 0, run.stderr
+    frames = [t.rgbd_frame_t.decode(e.data) for e in lcm.EventLog(str(log), "r") if e.channel == "LOOKAROUND_RGBD"]
+    lines = [json.loads(x) for x in (truth / "truth.jsonl").read_text().splitlines()]
+    scene = json.loads((truth / "scene.json").read_text())
+    assert [x["sequence"] for x in lines] == [f.sequence for f in frames] == list(range(8))
+    seen_any = False
+    for f, line in zip(frames, lines):
+        assert line["stamp_ns"] == f.stamp_ns
+        ids = np.load(truth / line["instance_ids"])
+        assert ids.dtype == np.uint16 and ids.shape == (f.height, f.width)
+        for inst in line["instances"]:
+            visible = ids == inst["instance_id"]
+            assert visible.sum() == inst["visible_px"] > 0
+            v, u = np.nonzero(visible)
+            assert [u.min(), v.min(), u.max(), v.max()] == inst["visible_box"]
+            assert inst["amodal_px"] >= inst["visible_px"]
+            seen_any = seen_any or inst["class"] is not None
+        present = set(np.unique(ids)) - {0}
+        assert present == {inst["instance_id"] for inst in line["instances"]}
+    assert seen_any, "a turn in place sees some target object"
+    assert len(scene["objects"]) > 0

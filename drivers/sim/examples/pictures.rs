@@ -7,16 +7,25 @@
 use std::path::{Path, PathBuf};
 
 use lookaround_sim::picture::{CLASS_COLOURS, Canvas, PlanView};
-use lookaround_sim::{Action, CameraConfig, CameraPreset, ObjectClass, Observation, PathFollower, Scene, Sim, SimConfig};
+use lookaround_sim::{
+    Action, CameraConfig, CameraPreset, ObjectClass, Observation, PathFollower, Scene, Sim, SimConfig,
+};
 
 fn top_down(scene: &Scene, trajectory: &[[f64; 2]], path: &Path) -> Result<(), String> {
     let mut view = PlanView::new(scene, 48.0);
     view.polyline(trajectory, [255, 0, 0]);
     let (sx, sy) = view.to_px([scene.start.x_m, scene.start.y_m]);
     let yaw = scene.start.yaw_rad;
-    view.canvas.line((sx, sy), (sx + 14.0 * yaw.cos(), sy - 14.0 * yaw.sin()), [255, 0, 0]);
+    view.canvas.line(
+        (sx, sy),
+        (sx + 14.0 * yaw.cos(), sy - 14.0 * yaw.sin()),
+        [255, 0, 0],
+    );
     view.class_legend();
-    view.caption(&format!("scene {}  grey: distractor  red: start and path", scene.seed));
+    view.caption(&format!(
+        "scene {}  grey: distractor  red: start and path",
+        scene.seed
+    ));
     view.canvas.save(path).map_err(|e| e.to_string())
 }
 

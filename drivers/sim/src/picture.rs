@@ -157,7 +157,10 @@ impl Canvas {
 
     /// Writes the canvas as an 8-bit RGB PNG.
     pub fn save(&self, path: &Path) -> Result<(), SimError> {
-        let io = |e: &dyn std::fmt::Display| SimError::Io { path: path.display().to_string(), reason: e.to_string() };
+        let io = |e: &dyn std::fmt::Display| SimError::Io {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        };
         let file = std::fs::File::create(path).map_err(|e| io(&e))?;
         let mut enc = png::Encoder::new(
             std::io::BufWriter::new(file),
@@ -250,7 +253,14 @@ impl PlanView {
         }
         for room in &scene.rooms {
             let (x, y) = view.to_px([room.rect_m[0] + 0.15, room.rect_m[3] - 0.15]);
-            view.canvas.text(x as i64, y as i64, &format!("{:?}", room.kind), 1, [120, 120, 120], None);
+            view.canvas.text(
+                x as i64,
+                y as i64,
+                &format!("{:?}", room.kind),
+                1,
+                [120, 120, 120],
+                None,
+            );
         }
         for o in &scene.objects {
             if let ObjectKind::Target(cl) = o.kind {
@@ -272,13 +282,19 @@ impl PlanView {
     /// Canvas pixel (x right, y down) of a world point (x, y in metres).
     pub fn to_px(&self, p: [f64; 2]) -> (f64, f64) {
         let b = self.bounds_m;
-        ((p[0] - b[0]) * self.px_per_m + self.margin_px, (b[3] - p[1]) * self.px_per_m + self.margin_px)
+        (
+            (p[0] - b[0]) * self.px_per_m + self.margin_px,
+            (b[3] - p[1]) * self.px_per_m + self.margin_px,
+        )
     }
 
     /// World point (metres) at a canvas pixel.
     pub fn to_world(&self, x: f64, y: f64) -> [f64; 2] {
         let b = self.bounds_m;
-        [b[0] + (x - self.margin_px) / self.px_per_m, b[3] - (y - self.margin_px) / self.px_per_m]
+        [
+            b[0] + (x - self.margin_px) / self.px_per_m,
+            b[3] - (y - self.margin_px) / self.px_per_m,
+        ]
     }
 
     /// A polyline of world points.

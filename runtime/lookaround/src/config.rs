@@ -82,6 +82,8 @@ impl Config {
     /// Parses and checks TOML text.
     pub fn parse(text: &str) -> anyhow::Result<Self> {
         let config: Self = toml::from_str(text)?;
+        config.map.validate().context("in [map]")?;
+        config.daemon.validate().context("in [daemon]")?;
         config.sim.validate().context("in [sim]")?;
         Ok(config)
     }
@@ -89,5 +91,55 @@ impl Config {
     /// The file if given, else the defaults.
     pub fn load_or_default(path: Option<&Path>) -> anyhow::Result<Self> {
         path.map_or_else(|| Ok(Self::default()), Self::load)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shipped file, which documents every key at its default.
+    const SHIPPED: &str = include_str!("../../../config/lookaround.toml");
+
+    /// The error and all its context, as the binary prints it.
+    fn message(e: &anyhow::Error) -> String {
+        format!("{e:#}")
+    }
+
+    #[test]
+    fn shipped_file_is_exactly_the_defaults() {
+        let parsed = Config::parse(SHIPPED).expect("config/lookaround.toml parses");
+        assert_eq!(format!("{parsed:#?}"), format!("{:#?}", Config::default()));
+    }
+
+    #[test]
+    fn empty_file_is_the_defaults() {
+        let parsed = Config::parse("").expect("an empty file parses");
+        assert_eq!(format!("{parsed:?}"), format!("{:?}", Config::default()));
+    }
+
+    #[test]
+    fn unknown_key_is_an_error_naming_it() {
+        let e = Config::parse("[daemon]\nreplan_stepz = 3\n").expect_err("unknown key accepted");
+        assert!(message(&e).contains("replan_stepz"), "{}", message(&e));
+        let e = Config::parse("[ports.rgbd]\ncarrier = \"lcm\"\nchannel = \"X\"\nqueue_dept = 2\n")
+            .expect_err("unknown key in a port binding accepted");
+        assert!(message(&e).contains("queue_dept"), "{}", message(&e));
+    }
+
+    #[test]
+    fn bad_values_are_errors_naming_the_key() {
+        for (text, key) in [
+            ("[daemon]\nstep_distance_m = -1\n", "step_distance_m"),
+            ("[daemon.planner]\nmax_nodes = 0\n", "max_nodes"),
+            ("[map]\nvoxel_size_m = 0.0\n", "voxel_size_m"),
+            ("[map.topdown]\nk = 0\n", "topdown.k"),
+            ("[sim.camera]\nwidth = 4\n", "camera.width"),
+        ] {
+            let e = Config::parse(text).expect_err(text);
+            assert!(message(&e).contains(key), "{text}: {}", message(&e));
+        }
+        let e = Config::parse("[daemon]\npolicy = \"greedy\"\n").expect_err("unknown policy accepted");
+        assert!(message(&e).contains("policy"), "{}", message(&e));
     }
 }

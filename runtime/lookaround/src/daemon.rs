@@ -6,13 +6,15 @@
 //! at the input queues (oldest first, counted), never queued without bound.
 
 use std::collections::VecDeque;
-use std::path::PathBuf;
 use std::f64::consts::{PI, TAU};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use lcm_types::lookaround::{Counter, DisagreementMap, Goal, ObjectSummary, StageLatency, Status};
 use lookaround_map::{CELL_FREE, CELL_OCCUPIED, ExploredView};
-use lookaround_plan::{Cell, FrontierConfig, Grid, Planner, PlannerConfig, Point2, Pose2, RandomConfig, RandomGoals};
+use lookaround_plan::{
+    Cell, FrontierConfig, Grid, Planner, PlannerConfig, Point2, Pose2, RandomConfig, RandomGoals,
+};
 use lookaround_policy::{OnnxPolicy, PolicyInput};
 use lookaround_ports::{OutputPort, Ports};
 use serde::Deserialize;
@@ -115,7 +117,10 @@ impl DaemonConfig {
             self.assume_free_radius_m
         );
         for (key, v) in positive {
-            anyhow::ensure!(v.is_finite() && v > 0.0, "{key} = {v}: expected a finite number above 0");
+            anyhow::ensure!(
+                v.is_finite() && v > 0.0,
+                "{key} = {v}: expected a finite number above 0"
+            );
         }
         anyhow::ensure!(
             self.step_period_s.is_finite() && self.step_period_s >= 0.0,
@@ -131,15 +136,19 @@ impl DaemonConfig {
             "daemon.plan_window_m = {}: expected 2 to 200 metres",
             self.plan_window_m
         );
-        self.planner.validate().map_err(|e| anyhow::anyhow!("in [daemon.planner]: {e}"))?;
-        self.frontier.validate().map_err(|e| anyhow::anyhow!("in [daemon.frontier]: {e}"))?;
+        self.planner
+            .validate()
+            .map_err(|e| anyhow::anyhow!("in [daemon.planner]: {e}"))?;
+        self.frontier
+            .validate()
+            .map_err(|e| anyhow::anyhow!("in [daemon.frontier]: {e}"))?;
         Ok(())
     }
 }
 
 enum GoalSource {
     Onnx(Box<OnnxPolicy>),
-    Random(RandomGoals),
+    Random(Box<RandomGoals>),
     Frontier(FrontierConfig),
 }
 
@@ -215,8 +224,10 @@ impl Daemon {
         d.validate()?;
         let inputs = Inputs::open(ports, config, config.sync.clone())?;
         let source = match d.policy {
-            PolicyKind::Onnx => GoalSource::Onnx(Box::new(OnnxPolicy::load(&d.model_path, config.map.topdown.k)?)),
-            PolicyKind::Random => GoalSource::Random(RandomGoals::new(d.random.clone())),
+            PolicyKind::Onnx => {
+                GoalSource::Onnx(Box::new(OnnxPolicy::load(&d.model_path, config.map.topdown.k)?))
+            }
+            PolicyKind::Random => GoalSource::Random(Box::new(RandomGoals::new(d.random.clone()))),
             PolicyKind::Frontier => GoalSource::Frontier(d.frontier.clone()),
         };
         let p = &config.ports;
@@ -256,7 +267,9 @@ impl Daemon {
                 None => self.counters.steps >= self.retry_at_step,
                 Some(_) if self.steps_since_replan >= self.config.replan_steps => true,
                 Some(goal) => {
-                    let reached = self.pose().is_some_and(|p| p.position().distance_m(goal.goal) < self.config.goal_reached_m);
+                    let reached = self
+                        .pose()
+                        .is_some_and(|p| p.position().distance_m(goal.goal) < self.config.goal_reached_m);
                     if reached {
                         self.counters.goals_reached += 1;
                         if self.reached.len() < MAX_KEPT_GOALS {
@@ -282,7 +295,8 @@ impl Daemon {
             self.count_send(sent, "STATUS");
         }
         if now >= self.next_disagreement {
-            self.next_disagreement = now + Duration::from_secs_f64(self.config.disagreement_period_s.max(0.05));
+            self.next_disagreement =
+                now + Duration::from_secs_f64(self.config.disagreement_period_s.max(0.05));
             let map = self.disagreement();
             let sent = self.disagreement_port.send(&map);
             self.count_send(sent, "DISAGREEMENT");
@@ -311,10 +325,16 @@ impl Daemon {
     /// Turns the robot's motion since the last fused frame into policy steps: one per `step_distance_m`
     /// travelled or `step_turn_deg` turned, or per `step_period_s` of time where configured.
     fn count_steps(&mut self) {
-        let Some(odom_from_base) = self.inputs.last_pose else { return };
+        let Some(odom_from_base) = self.inputs.last_pose else {
+            return;
+        };
         let t = odom_from_base.translation.vector;
         let (_, _, yaw_rad) = odom_from_base.rotation.euler_angles();
-        let pose = Pose2 { x_m: t.x, y_m: t.y, yaw_rad };
+        let pose = Pose2 {
+            x_m: t.x,
+            y_m: t.y,
+            yaw_rad,
+        };
         if let Some(last) = self.last_pose {
             self.travelled_m += last.position().distance_m(pose.position());
             let dyaw = (pose.yaw_rad - last.yaw_rad + PI).rem_euclid(TAU) - PI;
@@ -323,12 +343,18 @@ impl Daemon {
         if self.trajectory.len() < MAX_TRAJECTORY {
             self.trajectory.push(pose.position());
         }
-        let far = self.visited.iter().all(|v| v.distance_m(pose.position()) >= VISITED_SPACING_M);
+        let far = self
+            .visited
+            .iter()
+            .all(|v| v.distance_m(pose.position()) >= VISITED_SPACING_M);
         if far && self.visited.len() < MAX_TRAJECTORY {
             self.visited.push(pose.position());
         }
         self.last_pose = Some(pose);
-        let (step_m, step_rad) = (self.config.step_distance_m, self.config.step_turn_deg.to_radians());
+        let (step_m, step_rad) = (
+            self.config.step_distance_m,
+            self.config.step_turn_deg.to_radians(),
+        );
         loop {
             if self.travelled_m >= step_m {
                 self.travelled_m -= step_m;
@@ -361,10 +387,17 @@ impl Daemon {
                 });
             }
         }
-        let origin = Point2::new(view.min_xy_m[0] + i0 as f64 * view.cell_m, view.min_xy_m[1] + j0 as f64 * view.cell_m);
+        let origin = Point2::new(
+            view.min_xy_m[0] + i0 as f64 * view.cell_m,
+            view.min_xy_m[1] + j0 as f64 * view.cell_m,
+        );
         let r = (self.config.assume_free_radius_m / view.cell_m).round() as i64;
         let n = side as i64;
-        for v in self.visited.iter().chain(self.last_pose.map(|p| p.position()).as_ref()) {
+        for v in self
+            .visited
+            .iter()
+            .chain(self.last_pose.map(|p| p.position()).as_ref())
+        {
             let ci = ((v.x_m - origin.x_m) / view.cell_m).floor() as i64;
             let cj = ((v.y_m - origin.y_m) / view.cell_m).floor() as i64;
             for j in (cj - r).max(0)..=(cj + r).min(n - 1) {
@@ -442,7 +475,10 @@ impl Daemon {
         };
         let path = planner.plan(start, goal)?;
         let goal = path.waypoints.last().copied().unwrap_or(goal);
-        Ok(ChosenGoal { goal, path: path.waypoints })
+        Ok(ChosenGoal {
+            goal,
+            path: path.waypoints,
+        })
     }
 
     /// The STATUS message now.
@@ -470,11 +506,17 @@ impl Daemon {
         counters.extend(c.rejected.iter().map(|(n, v)| ((*n).to_owned(), *v)));
         let dropped = s.frames_dropped() + c.rejected.values().sum::<u64>();
         let (health, detail) = if self.counters.replans == 0 && self.counters.replans_failed > 0 {
-            (Status::HEALTH_DEGRADED, self.counters.last_replan_error.clone().unwrap_or_default())
+            (
+                Status::HEALTH_DEGRADED,
+                self.counters.last_replan_error.clone().unwrap_or_default(),
+            )
         } else if let Some(last) = &c.last_rejection {
             (Status::HEALTH_DEGRADED, format!("frames rejected; last: {last}"))
         } else if dropped > 0 {
-            (Status::HEALTH_DEGRADED, format!("{dropped} frames dropped (see the dropped_* counters)"))
+            (
+                Status::HEALTH_DEGRADED,
+                format!("{dropped} frames dropped (see the dropped_* counters)"),
+            )
         } else {
             (Status::HEALTH_OK, "ok".into())
         };
@@ -497,7 +539,13 @@ impl Daemon {
             frames_fused: c.frames_fused as i64,
             frames_dropped: dropped as i64,
             num_counters: counters.len() as i16,
-            counters: counters.into_iter().map(|(name, value)| Counter { name, value: value as i64 }).collect(),
+            counters: counters
+                .into_iter()
+                .map(|(name, value)| Counter {
+                    name,
+                    value: value as i64,
+                })
+                .collect(),
             map_used_bytes: (map.fixed_bytes + map.blocks_in_use * lookaround_map::BLOCK_BYTES) as i64,
             map_budget_bytes: self.inputs.map.config().budget_bytes as i64,
             queue_used_bytes: 0,
@@ -617,13 +665,22 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "run: policy {}, map budget {:.0} MiB, LCM {}",
         config.daemon.policy.name(),
         config.map.budget_bytes as f64 / 1048576.0,
-        if config.lcm.url.is_empty() { "default URL" } else { &config.lcm.url }
+        if config.lcm.url.is_empty() {
+            "default URL"
+        } else {
+            &config.lcm.url
+        }
     );
     let started = Instant::now();
-    let deadline = args.seconds.map(|s| started + Duration::from_secs_f64(s.max(0.0)));
+    let deadline = args
+        .seconds
+        .map(|s| started + Duration::from_secs_f64(s.max(0.0)));
     let log_period = (args.log_period_s > 0.0).then(|| Duration::from_secs_f64(args.log_period_s));
     let mut next_log = started + log_period.unwrap_or_default();
-    while !stop.load(Ordering::Relaxed) && !daemon.inputs.finished() && deadline.is_none_or(|d| Instant::now() < d) {
+    while !stop.load(Ordering::Relaxed)
+        && !daemon.inputs.finished()
+        && deadline.is_none_or(|d| Instant::now() < d)
+    {
         daemon.turn(Duration::from_millis(10))?;
         if let Some(period) = log_period.filter(|_| Instant::now() >= next_log) {
             next_log += period;

@@ -62,9 +62,12 @@ pub enum Carrier {
 /// Whether LCM multicast on loopback delivers to ourselves, within a short wait.
 fn multicast_works(url: &str) -> Result<(), String> {
     let lcm = Lcm::new(url).map_err(|e| e.to_string())?;
-    let sub = lcm.subscribe("LOOKAROUND_DEMO_PROBE").map_err(|e| e.to_string())?;
+    let sub = lcm
+        .subscribe("LOOKAROUND_DEMO_PROBE")
+        .map_err(|e| e.to_string())?;
     for _ in 0..3 {
-        lcm.publish("LOOKAROUND_DEMO_PROBE", b"probe").map_err(|e| e.to_string())?;
+        lcm.publish("LOOKAROUND_DEMO_PROBE", b"probe")
+            .map_err(|e| e.to_string())?;
         if sub.recv_timeout(Duration::from_millis(200)).is_ok() {
             return Ok(());
         }
@@ -78,11 +81,19 @@ fn open_carrier(carrier: Carrier) -> anyhow::Result<(Arc<Lcm>, Arc<Lcm>, String)
         // Two instances, two sockets: the halves talk over the network stack as two processes would.
         let sim = Arc::new(Lcm::new(DEMO_URL)?);
         let daemon = Arc::new(Lcm::new(DEMO_URL)?);
-        Ok((sim, daemon, format!("LCM over loopback multicast ({DEMO_URL}); watch it with `lcm-spy`")))
+        Ok((
+            sim,
+            daemon,
+            format!("LCM over loopback multicast ({DEMO_URL}); watch it with `lcm-spy`"),
+        ))
     };
     let memq = |why: &str| -> anyhow::Result<(Arc<Lcm>, Arc<Lcm>, String)> {
         let lcm = Arc::new(Lcm::new("memq://")?);
-        Ok((Arc::clone(&lcm), lcm, format!("the in-process memq:// carrier{why}")))
+        Ok((
+            Arc::clone(&lcm),
+            lcm,
+            format!("the in-process memq:// carrier{why}"),
+        ))
     };
     match carrier {
         Carrier::Udpm => {
@@ -120,11 +131,19 @@ fn found_objects(scene: &Scene, objects: &[lookaround_map::ObjectSummary]) -> (u
     };
     let found = targets
         .iter()
-        .filter(|(class, aabb)| objects.iter().any(|o| o.class == *class && on(aabb, &o.centroid_m)))
+        .filter(|(class, aabb)| {
+            objects
+                .iter()
+                .any(|o| o.class == *class && on(aabb, &o.centroid_m))
+        })
         .count();
     let stray = objects
         .iter()
-        .filter(|o| !targets.iter().any(|(class, aabb)| o.class == *class && on(aabb, &o.centroid_m)))
+        .filter(|o| {
+            !targets
+                .iter()
+                .any(|(class, aabb)| o.class == *class && on(aabb, &o.centroid_m))
+        })
         .count();
     (found, targets.len(), stray)
 }
@@ -147,7 +166,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("cannot create --out-dir {}", args.out_dir.display()))?;
 
     let scene = sim.scene().clone();
-    let targets = scene.objects.iter().filter(|o| matches!(o.kind, ObjectKind::Target(_))).count();
+    let targets = scene
+        .objects
+        .iter()
+        .filter(|o| matches!(o.kind, ObjectKind::Target(_)))
+        .count();
     let cam = &config.sim.camera;
     println!(
         "demo: test scene {} ({} rooms, {} target objects), camera {}x{}, policy {}, {} steps",
@@ -268,7 +291,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     std::fs::write(&summary_path, serde_json::to_string_pretty(&summary)? + "\n")
         .with_context(|| format!("cannot write {}", summary_path.display()))?;
 
-    println!("demo: done in {elapsed:.1} s ({:.1} steps/s)", args.steps as f64 / elapsed.max(1e-9));
+    println!(
+        "demo: done in {elapsed:.1} s ({:.1} steps/s)",
+        args.steps as f64 / elapsed.max(1e-9)
+    );
     println!("  explored       {:.1} m²", daemon.inputs.map.explored_m2());
     println!(
         "  objects        {found} of {present} target objects found; {} objects in the map, {stray} on no object of their class",
@@ -298,7 +324,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         println!("  last replan error: {e}");
     }
     println!("  picture        {}", png.display());
-    println!("  snapshot       {}/ (objects.json, disagreement.npy, explored.npy and PNGs)", snapshot_dir.display());
+    println!(
+        "  snapshot       {}/ (objects.json, disagreement.npy, explored.npy and PNGs)",
+        snapshot_dir.display()
+    );
     println!("  summary        {}", summary_path.display());
     Ok(())
 }
@@ -324,7 +353,8 @@ fn picture(
             if c >= 0.0 && r >= 0.0 && (c as usize) < maps.k && (r as usize) < maps.k {
                 let h = maps.disagreement[r as usize * maps.k + c as usize];
                 if h > 0.0 {
-                    view.canvas.blend(x as i64, y as i64, [255, 0, 0], 0.25 + 0.6 * h.min(1.0));
+                    view.canvas
+                        .blend(x as i64, y as i64, [255, 0, 0], 0.25 + 0.6 * h.min(1.0));
                 }
             }
         }
@@ -342,8 +372,10 @@ fn picture(
         let colour = CLASS_COLOURS.get(o.class).copied().unwrap_or([0, 0, 0]);
         let (x0, y0) = view.to_px([o.bbox_min_m[0], o.bbox_max_m[1]]);
         let (x1, y1) = view.to_px([o.bbox_max_m[0], o.bbox_min_m[1]]);
-        view.canvas.rect(x0 as i64, y0 as i64, x1 as i64, y1 as i64, colour);
-        view.canvas.rect(x0 as i64 - 1, y0 as i64 - 1, x1 as i64 + 1, y1 as i64 + 1, colour);
+        view.canvas
+            .rect(x0 as i64, y0 as i64, x1 as i64, y1 as i64, colour);
+        view.canvas
+            .rect(x0 as i64 - 1, y0 as i64 - 1, x1 as i64 + 1, y1 as i64 + 1, colour);
     }
     view.class_legend();
     view.caption(&format!(

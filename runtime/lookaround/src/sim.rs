@@ -39,6 +39,65 @@ pub struct Args {
     /// Seed of the random walk.
     #[arg(long, default_value_t = 0)]
     pub walk_seed: u64,
+    /// Write ground truth for evaluation here: `scene.json`, `truth.jsonl` (per frame: pose and every
+    /// object in view with class, visible and unoccluded pixels, truncation, distance, visible box) and
+    /// `instance_ids_NNNNNN.npy` (uint16 instance id per pixel, 0 = walls and floor).
+    #[arg(long)]
+    pub truth_dir: Option<PathBuf>,
+}
+
+/// Ground truth written beside a run, for evaluating detectors and maps against the scene.
+struct TruthWriter {
+    dir: PathBuf,
+    lines: std::io::BufWriter<std::fs::File>,
+}
+
+impl TruthWriter {
+    fn create(dir: &std::path::Path, scene: &lookaround_sim::Scene) -> anyhow::Result<Self> {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create --truth-dir {}", dir.display()))?;
+        scene.save(&dir.join("scene.json"))?;
+        let path = dir.join("truth.jsonl");
+        let file =
+            std::fs::File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            lines: std::io::BufWriter::new(file),
+        })
+    }
+
+    fn write(&mut self, obs: &Observation, sequence: i64, stamp_ns: i64) -> anyhow::Result<()> {
+        use std::io::Write as _;
+        let instances: Vec<_> = obs
+            .truth
+            .iter()
+            .map(|t| {
+                serde_json::json!({
+                    "instance_id": t.instance_id,
+                    "kind": t.kind.name(),
+                    "class": t.kind.class().map(lookaround_sim::ObjectClass::name),
+                    "class_id": t.kind.class().map(lookaround_sim::ObjectClass::id),
+                    "visible_px": t.visible_px,
+                    "amodal_px": t.amodal_px,
+                    "truncation": t.truncation,
+                    "distance_m": t.distance_m,
+                    "visible_box": t.visible_box,
+                })
+            })
+            .collect();
+        let ids = format!("instance_ids_{sequence:06}.npy");
+        let line = serde_json::json!({
+            "sequence": sequence,
+            "stamp_ns": stamp_ns,
+            "world_pose": [obs.pose.x_m, obs.pose.y_m, obs.pose.yaw_rad],
+            "instance_ids": ids,
+            "instances": instances,
+        });
+        writeln!(self.lines, "{line}").context("cannot write truth.jsonl")?;
+        let (w, h) = (obs.frame.width() as usize, obs.frame.height() as usize);
+        lookaround_map::write_npy_u16(&self.dir.join(&ids), &obs.frame.instance_id, [h, w])?;
+        Ok(())
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -252,6 +311,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let mut sim_ports = SimPorts::open(&mut ports, &config)?;
     let mut sim = Sim::new(config.sim.clone()).context("cannot start the simulator")?;
     let mut driver = Driver::new(args.walk, args.walk_seed);
+    let mut truth = args
+        .truth_dir
+        .as_deref()
+        .map(|dir| TruthWriter::create(dir, sim.scene()))
+        .transpose()?;
     let period = (args.rate_hz > 0.0).then(|| Duration::from_secs_f64(1.0 / args.rate_hz));
     let start_ns = wall_ns();
     let started = Instant::now();
@@ -276,10 +340,17 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         let obs = sim.observe();
         let stamp_ns = start_ns + obs.stamp_ns as i64;
         publish(&mut sim_ports, &obs, step as i64, stamp_ns)?;
+        if let Some(truth) = &mut truth {
+            truth.write(&obs, step as i64, stamp_ns)?;
+        }
         if let Some(period) = period {
             let due = started + period.mul_f64((step + 1) as f64);
             std::thread::sleep(due.saturating_duration_since(Instant::now()));
         }
+    }
+    if let Some(truth) = &mut truth {
+        use std::io::Write as _;
+        truth.lines.flush().context("cannot write truth.jsonl")?;
     }
     eprintln!(
         "sim: done, {} steps in {:.1} s, {} goals received ({} rejected)",

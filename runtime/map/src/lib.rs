@@ -34,6 +34,6 @@ pub use map::{
     TopDownMaps, score_max, score_of,
 };
 pub use objects::{Scores, cosine_distance, entropy, euclidean_distance, object_bytes};
-pub use snapshot::{Snapshot, write_npy_f32};
+pub use snapshot::{Snapshot, write_npy_f32, write_npy_u16};
 pub use topdown::{COLUMN_ENTRY_BYTES, COLUMN_FIXED_BYTES};
 pub use voxels::{BLOCK_BYTES, BLOCK_VOXELS, VOXEL_BYTES};

@@ -174,12 +174,26 @@ fn write_json(path: &Path, value: &impl Serialize) -> Result<(), MapError> {
 
 /// Writes a C-order little-endian float32 array in NumPy `.npy` format 1.0.
 pub fn write_npy_f32(path: &Path, data: &[f32], shape: [usize; 2]) -> Result<(), MapError> {
+    write_npy(path, "<f4", shape, data.iter().flat_map(|v| v.to_le_bytes()))
+}
+
+/// Writes a C-order little-endian uint16 array in NumPy `.npy` format 1.0 (instance-id images).
+pub fn write_npy_u16(path: &Path, data: &[u16], shape: [usize; 2]) -> Result<(), MapError> {
+    write_npy(path, "<u2", shape, data.iter().flat_map(|v| v.to_le_bytes()))
+}
+
+fn write_npy(
+    path: &Path,
+    descr: &str,
+    shape: [usize; 2],
+    bytes: impl Iterator<Item = u8>,
+) -> Result<(), MapError> {
     let io = |source| MapError::Io {
         path: path.to_path_buf(),
         source,
     };
     let mut header = format!(
-        "{{'descr': '<f4', 'fortran_order': False, 'shape': ({}, {}), }}",
+        "{{'descr': '{descr}', 'fortran_order': False, 'shape': ({}, {}), }}",
         shape[0], shape[1]
     );
     // Magic (6) + version (2) + header length (2) + header, padded with spaces and a newline to a multiple of 64.
@@ -192,9 +206,8 @@ pub fn write_npy_f32(path: &Path, data: &[f32], shape: [usize; 2]) -> Result<(),
     w.write_all(b"\x93NUMPY\x01\x00").map_err(io)?;
     w.write_all(&(header.len() as u16).to_le_bytes()).map_err(io)?;
     w.write_all(header.as_bytes()).map_err(io)?;
-    for v in data {
-        w.write_all(&v.to_le_bytes()).map_err(io)?;
-    }
+    let bytes: Vec<u8> = bytes.collect();
+    w.write_all(&bytes).map_err(io)?;
     w.flush().map_err(io)
 }
 

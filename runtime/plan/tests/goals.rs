@@ -4,7 +4,7 @@
 
 use lookaround_plan::{
     CellIx, FrontierConfig, Grid, PlanError, Planner, PlannerConfig, Point2, Pose2, RandomConfig,
-    RandomGoals, frontier_clusters, frontier_goal,
+    RandomGoals, frontier_clusters, frontier_goal, frontier_goal_avoiding,
 };
 
 const O: Point2 = Point2::new(0.0, 0.0);
@@ -107,6 +107,43 @@ fn frontier_goal_trades_gain_for_distance() {
     };
     let goal = frontier_goal(&grid, &planner, pose(3.5, 1.5, 0.0), &big_only).unwrap();
     assert!(goal.goal.x_m > 20.0);
+}
+
+#[test]
+fn goals_near_places_already_reached_are_avoided() {
+    let grid = corridor();
+    let planner = Planner::new(&grid, point_robot()).unwrap();
+    let config = FrontierConfig {
+        min_cluster_cells: 2,
+        distance_floor_m: 0.5,
+        approach_m: 1.5,
+    };
+    let start = pose(3.5, 1.5, 0.0);
+    let near = frontier_goal(&grid, &planner, start, &config).unwrap();
+    assert_eq!(near.gain_cells, 4);
+    // Nothing to avoid: the same answer.
+    assert_eq!(
+        frontier_goal_avoiding(&grid, &planner, start, &config, &[]).unwrap(),
+        near
+    );
+    // The robot stood at that goal and the small frontier stayed: a goal at least approach_m away.
+    let other = frontier_goal_avoiding(&grid, &planner, start, &config, &[near.goal]).unwrap();
+    assert!(other.goal.distance_m(near.goal) >= config.approach_m, "{other:?}");
+    // The robot has been all along the west end: the big frontier far east is next.
+    let west: Vec<Point2> = (0..8)
+        .flat_map(|x| [1.5, 2.5].map(|y| Point2::new(0.5 + f64::from(x), y)))
+        .collect();
+    let next = frontier_goal_avoiding(&grid, &planner, start, &config, &west).unwrap();
+    assert!(next.goal.x_m > 20.0, "{next:?}");
+    // Avoiding that too: another goal at least approach_m from each, or no frontier left.
+    let avoid: Vec<Point2> = west.iter().copied().chain([next.goal]).collect();
+    match frontier_goal_avoiding(&grid, &planner, start, &config, &avoid) {
+        Ok(g) => assert!(
+            avoid.iter().all(|a| a.distance_m(g.goal) >= config.approach_m),
+            "{g:?}"
+        ),
+        Err(e) => assert!(matches!(e, PlanError::NoFrontier { .. }), "{e:?}"),
+    }
 }
 
 #[test]
