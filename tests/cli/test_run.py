@@ -38,7 +38,18 @@ def test_daemon_drives_the_simulated_robot_over_lcm(lookaround_bin, lcm_py_types
     )
     time.sleep(0.5)  # the daemon subscribes before the first frame
     sim = subprocess.Popen(
-        [str(lookaround_bin), "sim", "--url", udpm_url, "--steps", "200", "--rate-hz", "10", "--walk", "goals"],
+        [
+            str(lookaround_bin),
+            "sim",
+            "--url",
+            udpm_url,
+            "--steps",
+            "200",
+            "--rate-hz",
+            "10",
+            "--walk",
+            "goals",
+        ],
         stderr=subprocess.PIPE,
         text=True,
     )
@@ -100,7 +111,7 @@ def test_daemon_drives_the_simulated_robot_over_lcm(lookaround_bin, lcm_py_types
     assert m.num_objects == len(m.objects) > 0
     for o in m.objects:
         assert o.num_scores == 7 and abs(sum(o.mean_class_scores) - 1) < 1e-3
-        assert all(lo <= hi for lo, hi in zip(o.bbox_min_m, o.bbox_max_m))
+        assert all(lo <= hi for lo, hi in zip(o.bbox_min_m, o.bbox_max_m, strict=True))
 
 
 def test_demo_explores_and_writes_summary_picture_and_snapshot(lookaround_bin, tmp_path):

@@ -85,19 +85,33 @@ def test_sim_exports_ground_truth_that_matches_its_frames(lookaround_bin, lcm_py
     log = tmp_path / "sim.lcmlog"
     truth = tmp_path / "truth"
     run = subprocess.run(
-        [str(lookaround_bin), "sim", "--steps", "8", "--walk", "spin", "--rate-hz", "0",
-         "--url", f"file://{log}?mode=w", "--truth-dir", str(truth)],
+        [
+            str(lookaround_bin),
+            "sim",
+            "--steps",
+            "8",
+            "--walk",
+            "spin",
+            "--rate-hz",
+            "0",
+            "--url",
+            f"file://{log}?mode=w",
+            "--truth-dir",
+            str(truth),
+        ],
         capture_output=True,
         text=True,
         timeout=120,
     )
     assert run.returncode == 0, run.stderr
-    frames = [t.rgbd_frame_t.decode(e.data) for e in lcm.EventLog(str(log), "r") if e.channel == "LOOKAROUND_RGBD"]
+    frames = [
+        t.rgbd_frame_t.decode(e.data) for e in lcm.EventLog(str(log), "r") if e.channel == "LOOKAROUND_RGBD"
+    ]
     lines = [json.loads(x) for x in (truth / "truth.jsonl").read_text().splitlines()]
     scene = json.loads((truth / "scene.json").read_text())
     assert [x["sequence"] for x in lines] == [f.sequence for f in frames] == list(range(8))
     seen_any = False
-    for f, line in zip(frames, lines):
+    for f, line in zip(frames, lines, strict=True):
         assert line["stamp_ns"] == f.stamp_ns
         ids = np.load(truth / line["instance_ids"])
         assert ids.dtype == np.uint16 and ids.shape == (f.height, f.width)

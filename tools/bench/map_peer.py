@@ -1,9 +1,10 @@
 """The paper's map pipeline, as the authors' code builds it, timed on frames written by the map benchmark.
 
-Per frame: erode each mask (7x7), lift every masked pixel with depth in (0.5, 15) m to world points, voxelise at
-0.05 m with the max rule (each voxel keeps the class of the highest-scoring prediction that hit it), then label
-26-connected components of equal class with ``cc3d.connected_components(..., connectivity=26)`` over the dense
-grid spanning the map. Prints one JSON object with per-frame p50/p99 milliseconds.
+Per frame: erode each mask (7x7), lift every masked pixel with depth in (0.5, 15) m to world points,
+voxelise at 0.05 m with the max rule (each voxel keeps the class of the highest-scoring prediction that hit
+it), then label 26-connected components of equal class with
+``cc3d.connected_components(..., connectivity=26)`` over the dense grid spanning the map.
+Prints one JSON object with per-frame p50/p99 milliseconds.
 
 Usage: ``.venv/bin/python tools/bench/map_peer.py DIR`` where DIR holds depth.npy, labels.npy, poses.npy,
 camera.npy, det_meta.npy, det_scores.npy (written by ``cargo bench -p lookaround_map --bench map_frame``).
