@@ -52,11 +52,12 @@ fi # only_network
 # --- Loopback multicast ---------------------------------------------------------------------------
 # LCM's udpm provider sends to 239.255.76.67; on a machine without a multicast route (containers, CI)
 # the packets go nowhere. Our tests and the demo use loopback only.
-if ! ip link show lo | grep -q MULTICAST; then
+# (Command output is captured before grep: `cmd | grep -q` under pipefail fails when grep exits first.)
+if ! grep -q MULTICAST <<<"$(ip link show lo)"; then
     is_root || die "loopback has no MULTICAST flag (run: sudo ip link set lo multicast on)"
     ip link set lo multicast on
 fi
-if ! ip route show table all | grep -q '^multicast 224.0.0.0/4\|^224.0.0.0/4'; then
+if ! grep -q '^multicast 224.0.0.0/4\|^224.0.0.0/4' <<<"$(ip route show table all)"; then
     is_root || die "no multicast route on loopback (run: sudo ip route add 224.0.0.0/4 dev lo)"
     say "adding route 224.0.0.0/4 dev lo"
     ip route add 224.0.0.0/4 dev lo

@@ -17,7 +17,7 @@ step "ruff"
 ruff check --quiet tools tests models
 step "cargo test (all targets in one invocation so features unify)"
 cargo test --workspace --all-targets
-if find tests models -name 'test_*.py' -print -quit 2>/dev/null | grep -q .; then
+if [ -n "$(find tests models -name 'test_*.py' -print -quit 2>/dev/null)" ]; then
     step "cargo build -p lookaround (the binary the cross-process tests run; cargo test builds only its test harness)"
     cargo build -p lookaround
     step "pytest"

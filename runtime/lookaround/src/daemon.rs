@@ -181,6 +181,8 @@ pub struct DaemonCounters {
 pub struct ChosenGoal {
     pub goal: Point2,
     pub path: Vec<Point2>,
+    /// Path length when chosen, metres.
+    pub length_m: f64,
 }
 
 /// The daemon's state.
@@ -267,9 +269,12 @@ impl Daemon {
                 None => self.counters.steps >= self.retry_at_step,
                 Some(_) if self.steps_since_replan >= self.config.replan_steps => true,
                 Some(goal) => {
-                    let reached = self
-                        .pose()
-                        .is_some_and(|p| p.position().distance_m(goal.goal) < self.config.goal_reached_m);
+                    // A goal that snapped to where the robot already stands (a policy pointing into space
+                    // not yet explored) is kept until the next scheduled replan, not "reached" at once.
+                    let reached = goal.length_m >= self.config.goal_reached_m
+                        && self
+                            .pose()
+                            .is_some_and(|p| p.position().distance_m(goal.goal) < self.config.goal_reached_m);
                     if reached {
                         self.counters.goals_reached += 1;
                         if self.reached.len() < MAX_KEPT_GOALS {
@@ -477,6 +482,7 @@ impl Daemon {
         let goal = path.waypoints.last().copied().unwrap_or(goal);
         Ok(ChosenGoal {
             goal,
+            length_m: path.length_m,
             path: path.waypoints,
         })
     }

@@ -124,7 +124,15 @@ impl Inputs {
                 Err(e) => return Err(e),
             }
         }
-        let wait = if self.ended[0] { Duration::ZERO } else { wait };
+        // A frame waiting for its detections is fused as soon as they come: wait for the next frame only
+        // briefly then, so the pairing is not delayed by a whole `wait`.
+        let wait = if self.ended[0] {
+            Duration::ZERO
+        } else if self.sync.pending_frames() > 0 {
+            wait.min(Duration::from_millis(1))
+        } else {
+            wait
+        };
         match self.rgbd.recv(wait) {
             Ok(Some(frame)) => {
                 self.counters.frames_received += 1;
