@@ -15,11 +15,11 @@ step "cargo clippy (all targets, warnings are errors)"
 cargo clippy --workspace --all-targets --quiet -- -D warnings
 step "ruff"
 ruff check --quiet tools tests models
-step "cargo test (all targets in one invocation so features unify)"
+step "cargo build (all targets in one invocation so features unify: the binary the cross-process tests run, and every test)"
+cargo build --workspace --all-targets
+step "cargo test"
 cargo test --workspace --all-targets
 if [ -n "$(find tests models -name 'test_*.py' -print -quit 2>/dev/null)" ]; then
-    step "cargo build -p lookaround (the binary the cross-process tests run; cargo test builds only its test harness)"
-    cargo build -p lookaround
     step "pytest"
     python -m pytest -q tests models
 fi
