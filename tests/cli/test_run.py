@@ -137,14 +137,19 @@ def test_demo_explores_and_writes_summary_picture_and_snapshot(lookaround_bin, t
         assert f"  {line}" in run.stdout, run.stdout
 
 
-def test_run_names_a_missing_model(lookaround_bin, tmp_path):
-    config = tmp_path / "bad.toml"
-    config.write_text('[daemon]\npolicy = "onnx"\nmodel_path = "no/such/policy.onnx"\n')
-    run = subprocess.run(
-        [str(lookaround_bin), "run", "--config", str(config), "--url", "memq://", "--seconds", "1"],
+def _run_with_config(lookaround_bin, path, text):
+    path.write_text(text)
+    return subprocess.run(
+        [str(lookaround_bin), "run", "--config", str(path), "--url", "memq://", "--seconds", "1"],
         capture_output=True,
         text=True,
         timeout=60,
+    )
+
+
+def test_run_names_a_missing_model(lookaround_bin, tmp_path):
+    run = _run_with_config(
+        lookaround_bin, tmp_path / "bad.toml", '[daemon]\npolicy = "onnx"\nmodel_path = "no/such/policy.onnx"\n'
     )
     assert run.returncode != 0
     assert "no/such/policy.onnx" in run.stderr, run.stderr
@@ -152,12 +157,6 @@ def test_run_names_a_missing_model(lookaround_bin, tmp_path):
 
 def test_run_names_an_unknown_config_key(lookaround_bin, tmp_path):
     config = tmp_path / "typo.toml"
-    config.write_text("[daemon]\nreplan_stepz = 40\n")
-    run = subprocess.run(
-        [str(lookaround_bin), "run", "--config", str(config), "--url", "memq://", "--seconds", "1"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    run = _run_with_config(lookaround_bin, config, "[daemon]\nreplan_stepz = 40\n")
     assert run.returncode != 0
     assert "replan_stepz" in run.stderr and str(config) in run.stderr, run.stderr

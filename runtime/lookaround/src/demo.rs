@@ -190,14 +190,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let mut lost = 0u64;
     let every = (args.steps / 10).max(1);
     for step in 0..args.steps {
-        while let Some(goal) = sim_ports.goal.recv(Duration::ZERO)? {
-            driver.set_goal(&goal);
-        }
-        let action = driver.next_action(&sim);
-        sim.step(action);
-        let obs = sim.observe();
+        let obs = crate::sim::step_and_publish(&mut sim, &mut driver, &mut sim_ports, step, start_ns)?;
         truth_path.push([obs.pose.x_m, obs.pose.y_m]);
-        crate::sim::publish(&mut sim_ports, &obs, step as i64, start_ns + obs.stamp_ns as i64)?;
 
         // The daemon takes the step: wait until the frame is accounted for (fused, rejected or dropped).
         let replans_before = daemon.counters.replans;

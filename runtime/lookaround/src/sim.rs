@@ -289,10 +289,23 @@ fn intrinsics(obs: &Observation) -> lookaround_sim::Intrinsics {
     })
 }
 
-fn wall_ns() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
+/// One step of the simulated robot: take the goals that arrived, act, observe, publish. The frame is
+/// stamped `start_ns` plus simulated time.
+pub fn step_and_publish(
+    sim: &mut Sim,
+    driver: &mut Driver,
+    ports: &mut SimPorts,
+    step: u64,
+    start_ns: i64,
+) -> anyhow::Result<Observation> {
+    while let Some(goal) = ports.goal.recv(Duration::ZERO)? {
+        driver.set_goal(&goal);
+    }
+    let action = driver.next_action(sim);
+    sim.step(action);
+    let obs = sim.observe();
+    publish(ports, &obs, step as i64, start_ns + obs.stamp_ns as i64)?;
+    Ok(obs)
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
@@ -317,7 +330,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .map(|dir| TruthWriter::create(dir, sim.scene()))
         .transpose()?;
     let period = (args.rate_hz > 0.0).then(|| Duration::from_secs_f64(1.0 / args.rate_hz));
-    let start_ns = wall_ns();
+    let start_ns = crate::daemon::wall_ns();
     let started = Instant::now();
     eprintln!(
         "sim: scene {} ({} objects), {} steps, walk {:?}, publishing on {}",
@@ -332,16 +345,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
     );
     for step in 0..args.steps {
-        while let Some(goal) = sim_ports.goal.recv(Duration::ZERO)? {
-            driver.set_goal(&goal);
-        }
-        let action = driver.next_action(&sim);
-        sim.step(action);
-        let obs = sim.observe();
-        let stamp_ns = start_ns + obs.stamp_ns as i64;
-        publish(&mut sim_ports, &obs, step as i64, stamp_ns)?;
+        let obs = step_and_publish(&mut sim, &mut driver, &mut sim_ports, step, start_ns)?;
         if let Some(truth) = &mut truth {
-            truth.write(&obs, step as i64, stamp_ns)?;
+            truth.write(&obs, step as i64, start_ns + obs.stamp_ns as i64)?;
         }
         if let Some(period) = period {
             let due = started + period.mul_f64((step + 1) as f64);
