@@ -1,0 +1,32 @@
+//! The frame queue: the keyframes the robot keeps for the nightly fine-tune, as bounded, crash-safe MCAP files.
+//!
+//! For: deciding which frames are keyframes ([`Keyframer`]: travelled distance, turned angle, a rate cap), and
+//! writing LCM-encoded messages (RGB-D frames, detections, odometry, map snapshots) into session files that
+//! rotate by size and duration, stay under a disk budget (oldest complete files deleted first), stop recording
+//! when free disk falls below a floor, and survive a crash ([`FrameQueue`], [`recover_part`]). Every record
+//! is readable by the standard MCAP tools: message and schema encoding `lcm`, the `.lcm` source as schema
+//! data, the fingerprint in the channel metadata.
+//!
+//! Not for: transport (the daemon hands plain records in; this crate knows no LCM URL or port), reading or
+//! exporting sessions for people (`lookaround queue`, later), or threads (the caller owns the thread; see
+//! [`FrameQueue`]).
+//!
+//! Crash-safety rule: a file is written as `*.mcap.part` and renamed to `*.mcap` only once its summary is
+//! synced; every finished chunk is synced; so a kill or power cut loses at most the chunk being written, and
+//! the next [`FrameQueue::open`] rewrites the complete chunks of every `*.mcap.part` into a proper `*.mcap`
+//! (or renames it `*.mcap.corrupt` if nothing is readable: never deletes it).
+
+mod config;
+mod error;
+pub mod files;
+mod keyframe;
+mod queue;
+mod recover;
+
+pub use config::{KeyframeConfig, QueueConfig};
+pub use error::QueueError;
+pub use keyframe::{Keyframer, Pose2};
+pub use queue::{
+    FINGERPRINT_KEY, FrameQueue, LCM_ENCODING, MAX_CHANNELS, QueueStats, Record, Written, free_bytes,
+};
+pub use recover::{Recovery, recover_part};

@@ -1,0 +1,142 @@
+//! Recovery of a file a crash left unfinished (`*.mcap.part`).
+//!
+//! The file is read front to back with the `mcap` crate's streaming reader, which needs no summary; a chunk's
+//! messages are taken only once the whole chunk is present and its CRC matches, so a recovered file holds
+//! exactly the messages of the complete chunks. They are rewritten, with their channels and schemas, into a
+//! proper indexed file (`*.mcap.recover`, renamed to `*.mcap` once synced), then the `.part` is removed. A file
+//! from which not one message can be read is renamed to `*.mcap.corrupt`: set aside, never deleted.
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::io::{BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+
+use mcap::records::{MessageHeader, Record};
+use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+
+use crate::error::QueueError;
+use crate::files::{self, COMPLETE, CORRUPT, PART, RECOVER};
+
+/// Largest read handed to the reader at once, bytes.
+const READ_BYTES: usize = 1 << 20;
+
+/// What became of one unfinished file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Recovery {
+    /// Its complete chunks were rewritten into this complete file.
+    Recovered {
+        /// The new `*.mcap`.
+        path: PathBuf,
+        /// Messages kept.
+        messages: u64,
+    },
+    /// Nothing could be read; the file was renamed to this `*.mcap.corrupt`.
+    SetAside {
+        /// The `*.mcap.corrupt`.
+        path: PathBuf,
+    },
+}
+
+/// Recovers `part` (a `*.mcap.part`) as the module doc says. `record_limit_bytes` bounds the size of any one
+/// record (a chunk included) the reader will buffer. An error leaves `part` where it was.
+pub fn recover_part(
+    part: &Path,
+    options: mcap::WriteOptions,
+    record_limit_bytes: usize,
+) -> Result<Recovery, QueueError> {
+    let dir = part.parent().unwrap_or(Path::new("."));
+    let out_path = files::with_suffix(part, PART, RECOVER);
+    let out = File::create(&out_path).map_err(QueueError::io(&out_path))?;
+    let sync = out.try_clone().map_err(QueueError::io(&out_path))?;
+    let mut writer =
+        mcap::Writer::with_options(BufWriter::new(out), options).map_err(QueueError::mcap(&out_path))?;
+    let messages = copy_readable(part, &mut writer, record_limit_bytes, &out_path)?;
+    writer.finish().map_err(QueueError::mcap(&out_path))?;
+    writer
+        .into_inner()
+        .flush()
+        .and_then(|()| sync.sync_all())
+        .map_err(QueueError::io(&out_path))?;
+    if messages == 0 {
+        std::fs::remove_file(&out_path).map_err(QueueError::io(&out_path))?;
+        let corrupt = files::with_suffix(part, PART, CORRUPT);
+        std::fs::rename(part, &corrupt).map_err(QueueError::io(part))?;
+        files::sync_dir(dir)?;
+        return Ok(Recovery::SetAside { path: corrupt });
+    }
+    let complete = files::with_suffix(part, PART, COMPLETE);
+    std::fs::rename(&out_path, &complete).map_err(QueueError::io(&out_path))?;
+    files::sync_dir(dir)?;
+    std::fs::remove_file(part).map_err(QueueError::io(part))?;
+    files::sync_dir(dir)?;
+    Ok(Recovery::Recovered {
+        path: complete,
+        messages,
+    })
+}
+
+/// Copies every message the reader can vouch for from `part` into `writer`; returns how many. Stops quietly
+/// at the first record that is cut off or fails its checksum: that is where the crash happened.
+fn copy_readable(
+    part: &Path,
+    writer: &mut mcap::Writer<BufWriter<File>>,
+    record_limit_bytes: usize,
+    out_path: &Path,
+) -> Result<u64, QueueError> {
+    let mut input = File::open(part).map_err(QueueError::io(part))?;
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(record_limit_bytes),
+    );
+    let mut schemas: HashMap<u16, u16> = HashMap::new();
+    let mut channels: HashMap<u16, u16> = HashMap::new();
+    let mut messages = 0u64;
+    while let Some(event) = reader.next_event() {
+        let (opcode, data) = match event {
+            Err(_) => break,
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                let buf = reader.insert(need.clamp(1, READ_BYTES));
+                let read = input.read(buf).map_err(QueueError::io(part))?;
+                reader.notify_read(read);
+                continue;
+            }
+            Ok(LinearReadEvent::Record { opcode, data }) => (opcode, data),
+        };
+        let Ok(record) = mcap::parse_record(opcode, data) else {
+            break;
+        };
+        match record {
+            Record::Schema { header, data } => {
+                let id = writer
+                    .add_schema(&header.name, &header.encoding, &data)
+                    .map_err(QueueError::mcap(out_path))?;
+                schemas.insert(header.id, id);
+            }
+            Record::Channel(channel) => {
+                let schema_id = schemas.get(&channel.schema_id).copied().unwrap_or(0);
+                let id = writer
+                    .add_channel(
+                        schema_id,
+                        &channel.topic,
+                        &channel.message_encoding,
+                        &channel.metadata,
+                    )
+                    .map_err(QueueError::mcap(out_path))?;
+                channels.insert(channel.id, id);
+            }
+            Record::Message { header, data } => {
+                let Some(&channel_id) = channels.get(&header.channel_id) else {
+                    continue;
+                };
+                let header = MessageHeader { channel_id, ..header };
+                writer
+                    .write_to_known_channel(&header, &data)
+                    .map_err(QueueError::mcap(out_path))?;
+                messages += 1;
+            }
+            _ => {}
+        }
+    }
+    Ok(messages)
+}

@@ -1,0 +1,356 @@
+//! The queue against real files: what it writes reads back through the `mcap` crate's reader, files rotate and
+//! stay under the budget oldest-first, and a file cut anywhere recovers exactly its complete chunks.
+#![allow(
+    clippy::unwrap_used,
+    reason = "tests: a failure should stop the test where it happens"
+)]
+
+use std::path::{Path, PathBuf};
+
+use lcm_types::Message;
+use lcm_types::lookaround::{Goal, Odometry};
+use lookaround_queue::{FrameQueue, QueueConfig, Record, Recovery, Written, files};
+use proptest::test_runner::{Config, TestRunner};
+
+const T0_NS: u64 = 1_700_000_000_000_000_000;
+const SESSION_NS: i64 = 1_700_000_000_000_000_000;
+
+/// Small files and chunks so a few hundred kilobytes exercise everything.
+fn small_config(dir: &Path) -> QueueConfig {
+    QueueConfig {
+        dir: dir.to_path_buf(),
+        file_max_bytes: 64 * 1024,
+        chunk_bytes: 8 * 1024,
+        budget_bytes: 256 * 1024,
+        free_floor_bytes: 0,
+        ..QueueConfig::default()
+    }
+}
+
+/// Bytes that zstd cannot shrink, so file sizes follow payload sizes.
+fn noise(len: usize, seed: u64) -> Vec<u8> {
+    let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    (0..len)
+        .map(|_| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state as u8
+        })
+        .collect()
+}
+
+/// A raw record on channel `NOISE` (not an LCM message; the queue does not decode what it stores).
+fn write_noise(queue: &mut FrameQueue, i: u64, len: usize, step_ns: u64) -> Written {
+    let data = noise(len, i);
+    queue
+        .write(&Record {
+            channel: "NOISE",
+            type_name: "lookaround.noise_t",
+            schema_text: "package lookaround; struct noise_t { byte b[4]; }",
+            fingerprint: 0x0123_4567_89ab_cdef,
+            log_time_ns: T0_NS + i * step_ns,
+            data: &data,
+        })
+        .unwrap()
+}
+
+/// (topic, log time, payload) of every message of a complete file, in file order.
+fn messages(path: &Path) -> Vec<(String, u64, Vec<u8>)> {
+    let bytes = std::fs::read(path).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.channel.topic.clone(), m.log_time, m.data.into_owned())
+        })
+        .collect()
+}
+
+fn complete(dir: &Path) -> Vec<PathBuf> {
+    files::list(dir, files::COMPLETE).unwrap()
+}
+
+#[test]
+fn lcm_messages_read_back_with_schema_fingerprint_and_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut queue = FrameQueue::open_at(small_config(dir.path()), SESSION_NS).unwrap();
+    let goals: Vec<Goal> = (0..20)
+        .map(|i| Goal {
+            x_m: f64::from(i),
+            policy_name: "random".into(),
+            ..Goal::default()
+        })
+        .collect();
+    for (i, goal) in goals.iter().enumerate() {
+        let t = T0_NS + i as u64 * 1_000_000;
+        assert_eq!(
+            queue.write_message("LOOKAROUND_GOAL", goal, t).unwrap(),
+            Written::Kept
+        );
+        queue
+            .write_message("LOOKAROUND_ODOM", &Odometry::default(), t)
+            .unwrap();
+    }
+    assert!(
+        queue
+            .current_file()
+            .is_some_and(|p| p.to_string_lossy().ends_with(".mcap.part"))
+    );
+    let stats = queue.close().unwrap();
+    assert_eq!(stats.messages_written, 40);
+    let files = complete(dir.path());
+    assert_eq!(files.len(), 1);
+    assert!(files[0].ends_with("session-20231114T221320Z-00000.mcap"));
+    assert_eq!(stats.bytes_written, std::fs::metadata(&files[0]).unwrap().len());
+
+    let bytes = std::fs::read(&files[0]).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    assert!(!summary.chunk_indexes.is_empty());
+    assert!(summary.chunk_indexes.iter().all(|c| c.compression == "zstd"));
+    assert_eq!(summary.stats.unwrap().message_count, 40);
+    let mut decoded = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        assert_eq!(m.channel.message_encoding, "lcm");
+        let schema = m.channel.schema.as_ref().unwrap();
+        assert_eq!(schema.encoding, "lcm");
+        if m.channel.topic == "LOOKAROUND_GOAL" {
+            assert_eq!(schema.name, Goal::TYPE_NAME);
+            assert!(
+                std::str::from_utf8(&schema.data)
+                    .unwrap()
+                    .contains("struct goal_t")
+            );
+            assert_eq!(
+                m.channel.metadata["fingerprint"],
+                format!("0x{:016x}", Goal::FINGERPRINT)
+            );
+            decoded.push(Goal::decode(&m.data).unwrap());
+        }
+    }
+    assert_eq!(decoded, goals);
+}
+
+#[test]
+fn files_rotate_by_size_and_by_duration() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = small_config(dir.path());
+    let mut queue = FrameQueue::open_at(config.clone(), SESSION_NS).unwrap();
+    for i in 0..60 {
+        write_noise(&mut queue, i, 3000, 1_000_000);
+    }
+    let stats = queue.close().unwrap();
+    let files = complete(dir.path());
+    assert!(files.len() >= 3, "{} files", files.len());
+    assert_eq!(stats.files_rotated, files.len() as u64 - 1);
+    for f in &files {
+        let len = std::fs::metadata(f).unwrap().len();
+        assert!(
+            len < config.file_max_bytes + 3000 + 16 * 1024,
+            "{} is {len} bytes",
+            f.display()
+        );
+    }
+    let all: usize = files.iter().map(|f| messages(f).len()).sum();
+    assert_eq!(all, 60);
+
+    let dir = tempfile::tempdir().unwrap();
+    let config = QueueConfig {
+        file_max_s: 1.0,
+        ..small_config(dir.path())
+    };
+    let mut queue = FrameQueue::open_at(config, SESSION_NS).unwrap();
+    for i in 0..10 {
+        write_noise(&mut queue, i, 100, 300_000_000);
+    }
+    queue.close().unwrap();
+    let counts: Vec<usize> = complete(dir.path()).iter().map(|f| messages(f).len()).collect();
+    assert_eq!(counts, [4, 4, 2], "0.3 s apart, no file spans 1 s");
+}
+
+#[test]
+fn budget_deletes_oldest_first_and_the_newest_survive() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = small_config(dir.path());
+    let mut queue = FrameQueue::open_at(config.clone(), SESSION_NS).unwrap();
+    let total = 400;
+    for i in 0..total {
+        write_noise(&mut queue, i, 3000, 1_000_000);
+    }
+    let stats = queue.close().unwrap();
+    let files = complete(dir.path());
+    assert!(stats.files_deleted_for_budget > 0);
+    let on_disk: u64 = files.iter().map(|f| std::fs::metadata(f).unwrap().len()).sum();
+    assert!(on_disk <= config.budget_bytes, "{on_disk} bytes on disk");
+    let seqs: Vec<u32> = files
+        .iter()
+        .map(|f| {
+            let name = f.file_name().unwrap().to_str().unwrap();
+            name["session-20231114T221320Z-".len()..][..5].parse().unwrap()
+        })
+        .collect();
+    let newest = stats.files_rotated as u32;
+    assert_eq!(*seqs.last().unwrap(), newest, "the last file written is kept");
+    assert!(
+        seqs.windows(2).all(|w| w[1] == w[0] + 1),
+        "a contiguous run of the newest: {seqs:?}"
+    );
+    assert_eq!(
+        seqs.len() as u64 + stats.files_deleted_for_budget,
+        u64::from(newest) + 1
+    );
+    let last = messages(files.last().unwrap());
+    assert_eq!(
+        last.last().unwrap().2,
+        noise(3000, total - 1),
+        "the newest message survives"
+    );
+
+    // A later session in the same directory keeps honouring the budget, and deletes the old session first.
+    let mut queue = FrameQueue::open_at(config.clone(), SESSION_NS + 3_600_000_000_000).unwrap();
+    for i in 0..200 {
+        write_noise(&mut queue, i, 3000, 1_000_000);
+    }
+    queue.close().unwrap();
+    let names: Vec<String> = complete(dir.path())
+        .iter()
+        .map(|f| f.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        names.iter().all(|n| n.starts_with("session-20231114T231320Z")),
+        "{names:?}"
+    );
+}
+
+#[test]
+fn a_killed_writer_loses_at_most_the_open_chunk() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = QueueConfig {
+        chunk_bytes: 32 * 1024,
+        ..small_config(dir.path())
+    };
+    let mut queue = FrameQueue::open_at(config.clone(), SESSION_NS).unwrap();
+    for i in 0..10 {
+        write_noise(&mut queue, i, 500, 1_000_000);
+    }
+    queue.flush().unwrap();
+    for i in 10..15 {
+        write_noise(&mut queue, i, 500, 1_000_000);
+    }
+    // As kill -9 does: no destructor, buffered bytes never reach the file.
+    std::mem::forget(queue);
+    assert_eq!(files::list(dir.path(), files::PART).unwrap().len(), 1);
+
+    let queue = FrameQueue::open_at(config, SESSION_NS + 1).unwrap();
+    assert_eq!(queue.stats().files_recovered, 1);
+    let Recovery::Recovered { path, messages: kept } = &queue.recoveries()[0] else {
+        panic!("{:?}", queue.recoveries());
+    };
+    assert_eq!(*kept, 10, "the flushed chunk is kept, the open one is lost");
+    let payloads: Vec<Vec<u8>> = messages(path).into_iter().map(|m| m.2).collect();
+    assert_eq!(payloads, (0..10).map(|i| noise(500, i)).collect::<Vec<_>>());
+    assert!(files::list(dir.path(), files::PART).unwrap().is_empty());
+}
+
+#[test]
+fn unreadable_leftovers_are_set_aside_never_deleted() {
+    let dir = tempfile::tempdir().unwrap();
+    let part = dir.path().join("session-20231114T221320Z-00000.mcap.part");
+    std::fs::write(&part, b"not an mcap file at all").unwrap();
+    let queue = FrameQueue::open_at(small_config(dir.path()), SESSION_NS).unwrap();
+    assert_eq!(queue.stats().files_set_aside, 1);
+    let corrupt = dir.path().join("session-20231114T221320Z-00000.mcap.corrupt");
+    assert_eq!(std::fs::read(&corrupt).unwrap(), b"not an mcap file at all");
+    assert!(!part.exists());
+    drop(queue);
+    assert!(corrupt.exists(), "still there after the next session");
+}
+
+#[test]
+fn below_the_free_disk_floor_recording_stops_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = QueueConfig {
+        free_floor_bytes: u64::MAX / 4,
+        ..small_config(dir.path())
+    };
+    let mut queue = FrameQueue::open_at(config, SESSION_NS).unwrap();
+    assert_eq!(write_noise(&mut queue, 0, 100, 1), Written::DroppedLowDisk);
+    assert_eq!(write_noise(&mut queue, 1, 100, 1), Written::DroppedLowDisk);
+    let stats = queue.stats();
+    assert!(stats.low_disk);
+    assert_eq!(stats.recording_stopped_low_disk, 1);
+    assert_eq!(stats.messages_dropped_low_disk, 2);
+    assert_eq!(stats.messages_written, 0);
+    drop(queue);
+    assert!(
+        std::fs::read_dir(dir.path()).unwrap().next().is_none(),
+        "no file was started"
+    );
+}
+
+/// Cuts a complete file at arbitrary offsets and recovers each cut as a `.part`: exactly the messages of the
+/// chunks that end at or before the cut come back, in order; with none, the file is set aside.
+#[test]
+fn recovery_of_a_cut_file_keeps_exactly_the_complete_chunks() {
+    let source_dir = tempfile::tempdir().unwrap();
+    let mut queue = FrameQueue::open_at(small_config(source_dir.path()), SESSION_NS).unwrap();
+    for i in 0..24 {
+        write_noise(&mut queue, i, 700 + (i as usize * 131) % 900, 1_000_000);
+        if i % 2 == 0 {
+            queue
+                .write_message("LOOKAROUND_ODOM", &Odometry::default(), T0_NS + i)
+                .unwrap();
+        }
+    }
+    queue.close().unwrap();
+    let source = complete(source_dir.path()).remove(0);
+    let bytes = std::fs::read(&source).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    assert!(summary.chunk_indexes.len() >= 3);
+
+    let mut runner = TestRunner::new(Config {
+        cases: 64,
+        ..Config::default()
+    });
+    runner
+        .run(&(0..=bytes.len()), |cut| {
+            let expected: Vec<(String, u64, Vec<u8>)> = summary
+                .chunk_indexes
+                .iter()
+                .filter(|c| c.chunk_start_offset + c.chunk_length <= cut as u64)
+                .flat_map(|c| summary.stream_chunk(&bytes, c).unwrap())
+                .map(|m| {
+                    let m = m.unwrap();
+                    (m.channel.topic.clone(), m.log_time, m.data.into_owned())
+                })
+                .collect();
+            let dir = tempfile::tempdir().unwrap();
+            let part = dir.path().join("session-20231114T221320Z-00003.mcap.part");
+            std::fs::write(&part, &bytes[..cut]).unwrap();
+            let queue = FrameQueue::open_at(small_config(dir.path()), SESSION_NS).unwrap();
+            match queue.recoveries() {
+                [Recovery::Recovered { path, messages: n }] => {
+                    assert_eq!(*n as usize, expected.len());
+                    assert_eq!(messages(path), expected, "cut at {cut}");
+                    assert!(
+                        mcap::Summary::read(&std::fs::read(path).unwrap())
+                            .unwrap()
+                            .is_some()
+                    );
+                }
+                [Recovery::SetAside { path }] => {
+                    assert!(
+                        expected.is_empty(),
+                        "cut at {cut} lost {} messages",
+                        expected.len()
+                    );
+                    assert_eq!(std::fs::read(path).unwrap(), &bytes[..cut]);
+                }
+                other => panic!("cut at {cut}: {other:?}"),
+            }
+            assert!(!part.exists());
+            Ok(())
+        })
+        .unwrap();
+}
