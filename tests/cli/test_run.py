@@ -94,6 +94,7 @@ def test_daemon_drives_the_simulated_robot_over_lcm(lookaround_bin, lcm_py_types
     assert counters["replans"] == len(goals)
     assert counters["objects"] > 0
     assert counters["steps"] >= 150, counters
+    assert {"lcm_queue_drops", "lcm_reassembly_drops", "lcm_recv_errors"} <= set(counters)
     assert 0 < last.map_used_bytes <= last.map_budget_bytes
     stages = {s.name: s for s in last.stages}
     assert {"fuse", "arrival_to_fused", "replan"} <= set(stages)

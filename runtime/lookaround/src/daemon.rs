@@ -194,6 +194,8 @@ pub struct Daemon {
     status_port: OutputPort<Status>,
     disagreement_port: OutputPort<DisagreementMap>,
     source: GoalSource,
+    /// The LCM instance under the ports, for its drop counters in STATUS.
+    lcm: Option<std::sync::Arc<lookaround_lcm::Lcm>>,
     pub counters: DaemonCounters,
     pub goals: Vec<ChosenGoal>,
     pub trajectory: Vec<Point2>,
@@ -241,6 +243,7 @@ impl Daemon {
             config: d,
             inputs,
             source,
+            lcm: ports.lcm_instance().cloned(),
             counters: DaemonCounters::default(),
             goals: Vec::new(),
             trajectory: Vec::new(),
@@ -508,6 +511,13 @@ impl Daemon {
             ("objects".into(), map.objects as u64),
             ("blocks_evicted".into(), map.evicted_blocks),
         ];
+        if let Some(lcm) = &self.lcm {
+            // Under overload the input queues drop their oldest messages; the transport counts them.
+            let l = lcm.stats();
+            counters.push(("lcm_queue_drops".into(), l.queue_drops));
+            counters.push(("lcm_reassembly_drops".into(), l.drops.total()));
+            counters.push(("lcm_recv_errors".into(), l.recv_errors));
+        }
         counters.extend(s.drops().map(|(n, v)| (n.to_owned(), v)));
         counters.extend(c.rejected.iter().map(|(n, v)| ((*n).to_owned(), *v)));
         let dropped = s.frames_dropped() + c.rejected.values().sum::<u64>();

@@ -298,6 +298,11 @@ impl Ports {
         }
     }
 
+    /// The LCM instance LCM bindings use, if any (for its counters: queue and reassembly drops).
+    pub fn lcm_instance(&self) -> Option<&Arc<Lcm>> {
+        self.lcm.as_ref()
+    }
+
     fn lcm(&self, port: &PortName) -> Result<&Arc<Lcm>, PortError> {
         self.lcm
             .as_ref()
