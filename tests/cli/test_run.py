@@ -150,7 +150,9 @@ def _run_with_config(lookaround_bin, path, text):
 
 def test_run_names_a_missing_model(lookaround_bin, tmp_path):
     run = _run_with_config(
-        lookaround_bin, tmp_path / "bad.toml", '[daemon]\npolicy = "onnx"\nmodel_path = "no/such/policy.onnx"\n'
+        lookaround_bin,
+        tmp_path / "bad.toml",
+        '[daemon]\npolicy = "onnx"\nmodel_path = "no/such/policy.onnx"\n',
     )
     assert run.returncode != 0
     assert "no/such/policy.onnx" in run.stderr, run.stderr
@@ -161,3 +163,44 @@ def test_run_names_an_unknown_config_key(lookaround_bin, tmp_path):
     run = _run_with_config(lookaround_bin, config, "[daemon]\nreplan_stepz = 40\n")
     assert run.returncode != 0
     assert "replan_stepz" in run.stderr and str(config) in run.stderr, run.stderr
+
+
+def test_demo_records_keyframes_that_the_official_mcap_reader_reads(lookaround_bin, lcm_py_types, tmp_path):
+    from mcap.reader import make_reader
+
+    t = lcm_py_types
+    out = tmp_path / "demo"
+    run = subprocess.run(
+        [
+            str(lookaround_bin),
+            "demo",
+            "--steps",
+            "60",
+            "--carrier",
+            "memq",
+            "--record",
+            "--out-dir",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert run.returncode == 0, run.stderr
+    queue = json.loads((out / "summary.json").read_text())["queue"]
+    assert queue["keyframes"] >= 2 and queue["last_error"] is None, queue
+    files = sorted((out / "queue").glob("*.mcap"))
+    assert files and not list((out / "queue").glob("*.part")), "closed cleanly"
+    frames, poses = [], []
+    for path in files:
+        with path.open("rb") as f:
+            for schema, channel, message in make_reader(f).iter_messages():
+                assert schema.encoding == "lcm" and channel.message_encoding == "lcm"
+                if channel.topic == "LOOKAROUND_RGBD":
+                    assert schema.name == "lookaround.rgbd_frame_t"
+                    frames.append(t.rgbd_frame_t.decode(message.data))
+                elif channel.topic == "LOOKAROUND_ODOM":
+                    poses.append(t.odometry_t.decode(message.data))
+    assert len(frames) == len(poses) == queue["keyframes"]
+    assert all(f.width * f.height * 2 == len(f.depth_z16) for f in frames)
+    assert [f.stamp_ns for f in frames] == [p.stamp_ns for p in poses]

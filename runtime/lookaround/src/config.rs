@@ -28,6 +28,9 @@ pub struct Config {
     pub daemon: crate::daemon::DaemonConfig,
     /// The simulated robot of `lookaround sim` and `lookaround demo`.
     pub sim: SimConfig,
+    /// The frame queue of `lookaround run` (keyframes for the nightly self-training); no `[queue]`
+    /// section, no recording.
+    pub queue: Option<lookaround_queue::QueueConfig>,
 }
 
 /// `[lcm]`.
@@ -85,6 +88,9 @@ impl Config {
         config.map.validate().context("in [map]")?;
         config.daemon.validate().context("in [daemon]")?;
         config.sim.validate().context("in [sim]")?;
+        if let Some(queue) = &config.queue {
+            queue.validate().context("in [queue]")?;
+        }
         Ok(config)
     }
 
@@ -110,6 +116,22 @@ mod tests {
     fn shipped_file_is_exactly_the_defaults() {
         let parsed = Config::parse(SHIPPED).expect("config/lookaround.toml parses");
         assert_eq!(format!("{parsed:#?}"), format!("{:#?}", Config::default()));
+    }
+
+    #[test]
+    fn the_commented_queue_table_uncommented_is_the_queue_defaults() {
+        let start = SHIPPED
+            .find("# [queue]")
+            .expect("the shipped file documents [queue]");
+        let table: String = SHIPPED[start..]
+            .lines()
+            .filter_map(|l| l.strip_prefix("# "))
+            .filter(|l| l.starts_with('[') || l.contains(" = "))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let parsed = Config::parse(&table).expect("the [queue] table parses");
+        let expected = Some(lookaround_queue::QueueConfig::default());
+        assert_eq!(format!("{:?}", parsed.queue), format!("{expected:?}"));
     }
 
     #[test]

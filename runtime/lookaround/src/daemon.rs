@@ -226,7 +226,12 @@ impl Daemon {
     pub fn new(ports: &mut Ports, config: &Config) -> anyhow::Result<Self> {
         let d = config.daemon.clone();
         d.validate()?;
-        let inputs = Inputs::open(ports, config, config.sync.clone())?;
+        let mut inputs = Inputs::open(ports, config, config.sync.clone())?;
+        inputs.recorder = config
+            .queue
+            .clone()
+            .map(crate::recorder::Recorder::open)
+            .transpose()?;
         let source = match d.policy {
             PolicyKind::Onnx => {
                 GoalSource::Onnx(Box::new(OnnxPolicy::load(&d.model_path, config.map.topdown.k)?))
@@ -520,6 +525,34 @@ impl Daemon {
         }
         counters.extend(s.drops().map(|(n, v)| (n.to_owned(), v)));
         counters.extend(c.rejected.iter().map(|(n, v)| ((*n).to_owned(), *v)));
+        let mut queue_used_bytes = 0;
+        let mut queue_budget_bytes = 0;
+        let mut queue_problem = None;
+        if let Some(recorder) = &self.inputs.recorder {
+            let (q, last_error) = recorder.stats();
+            queue_used_bytes = q.queue_bytes;
+            queue_budget_bytes = recorder.budget_bytes();
+            for (name, value) in [
+                ("queue_keyframes", recorder.keyframes),
+                ("queue_keyframes_dropped_busy", recorder.dropped_busy),
+                ("queue_messages_written", q.messages_written),
+                ("queue_bytes_written", q.bytes_written),
+                ("queue_files_rotated", q.files_rotated),
+                ("queue_files_deleted_for_budget", q.files_deleted_for_budget),
+                ("queue_files_recovered", q.files_recovered),
+                ("queue_files_set_aside", q.files_set_aside),
+                ("queue_write_errors", q.write_errors),
+                ("queue_messages_dropped_low_disk", q.messages_dropped_low_disk),
+            ] {
+                counters.push((name.into(), value));
+            }
+            if q.low_disk {
+                queue_problem =
+                    Some("recording stopped: free disk below [queue] free_floor_bytes".to_owned());
+            } else if let Some(e) = last_error {
+                queue_problem = Some(format!("frame queue: {e}"));
+            }
+        }
         let dropped = s.frames_dropped() + c.rejected.values().sum::<u64>();
         let (health, detail) = if self.counters.replans == 0 && self.counters.replans_failed > 0 {
             (
@@ -528,6 +561,8 @@ impl Daemon {
             )
         } else if let Some(last) = &c.last_rejection {
             (Status::HEALTH_DEGRADED, format!("frames rejected; last: {last}"))
+        } else if let Some(problem) = queue_problem {
+            (Status::HEALTH_DEGRADED, problem)
         } else if dropped > 0 {
             (
                 Status::HEALTH_DEGRADED,
@@ -564,8 +599,8 @@ impl Daemon {
                 .collect(),
             map_used_bytes: (map.fixed_bytes + map.blocks_in_use * lookaround_map::BLOCK_BYTES) as i64,
             map_budget_bytes: self.inputs.map.config().budget_bytes as i64,
-            queue_used_bytes: 0,
-            queue_budget_bytes: 0,
+            queue_used_bytes: queue_used_bytes as i64,
+            queue_budget_bytes: queue_budget_bytes as i64,
             num_stages: stages.len() as i16,
             stages,
         }
@@ -704,6 +739,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
     }
     eprintln!("run: stopping; {}", daemon.one_line());
+    if let Some(recorder) = &mut daemon.inputs.recorder {
+        let (q, last_error) = recorder.finish();
+        eprintln!(
+            "run: frame queue closed: {} keyframes, {} messages, {:.1} MB on disk{}",
+            recorder.keyframes,
+            q.messages_written,
+            q.queue_bytes as f64 / 1e6,
+            last_error
+                .map(|e| format!("; last error: {e}"))
+                .unwrap_or_default()
+        );
+    }
     Ok(())
 }
 

@@ -50,6 +50,9 @@ pub struct Args {
     /// or `memq`.
     #[arg(long, default_value = "auto")]
     pub carrier: Carrier,
+    /// Keep keyframes in the frame queue under OUT_DIR/queue (MCAP), as `lookaround run` does with `[queue]`.
+    #[arg(long)]
+    pub record: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -157,6 +160,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         Some(seed) => seed,
         None => SceneSplit::Test.seed(args.test_scene)?,
     };
+    if args.record {
+        let queue = config.queue.take().unwrap_or_default();
+        config.queue = Some(lookaround_queue::QueueConfig {
+            dir: args.out_dir.join("queue"),
+            ..queue
+        });
+    }
     let mut sim = Sim::new(config.sim.clone()).context("cannot start the simulator")?;
     let (sim_lcm, daemon_lcm, carrier) = open_carrier(args.carrier)?;
     let mut sim_ports = SimPorts::open(&mut Ports::with_lcm(sim_lcm), &config)?;
@@ -223,6 +233,17 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     let elapsed = started.elapsed().as_secs_f64();
     daemon.turn(Duration::ZERO)?;
+    let queue = daemon.inputs.recorder.as_mut().map(|r| {
+        let (q, last_error) = r.finish();
+        json!({
+            "dir": args.out_dir.join("queue"),
+            "keyframes": r.keyframes,
+            "keyframes_dropped_busy": r.dropped_busy,
+            "messages_written": q.messages_written,
+            "bytes_on_disk": q.queue_bytes,
+            "last_error": last_error,
+        })
+    });
 
     let objects = daemon.inputs.map.objects();
     let (found, present, stray) = found_objects(&scene, &objects);
@@ -280,6 +301,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "arrival_to_fused_ms": {"p50": ms(&daemon.inputs.arrival_to_fused_ns, 50.0), "p99": ms(&daemon.inputs.arrival_to_fused_ns, 99.0)},
         "replan_ms": {"p50": replan50, "p99": replan99},
         "health": status.health_detail,
+        "queue": queue,
     });
     let summary_path = args.out_dir.join("summary.json");
     std::fs::write(&summary_path, serde_json::to_string_pretty(&summary)? + "\n")
@@ -316,6 +338,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     if let Some(e) = &daemon.counters.last_replan_error {
         println!("  last replan error: {e}");
+    }
+    if let Some(q) = &queue {
+        println!(
+            "  frame queue    {} keyframes ({} dropped while the writer was busy), {:.1} MB in {}",
+            q["keyframes"],
+            q["keyframes_dropped_busy"],
+            q["bytes_on_disk"].as_f64().unwrap_or(0.0) / 1e6,
+            args.out_dir.join("queue").display()
+        );
     }
     println!("  picture        {}", png.display());
     println!(

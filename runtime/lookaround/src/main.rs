@@ -6,6 +6,7 @@ mod daemon;
 mod demo;
 mod map;
 mod pipeline;
+mod recorder;
 mod sim;
 mod spy;
 mod types;

@@ -37,6 +37,8 @@ pub struct Inputs {
     pub counters: InputCounters,
     /// The robot base at the last fused frame, odometry frame.
     pub last_pose: Option<nalgebra::Isometry3<f64>>,
+    /// Where fused keyframes are kept for the nightly self-training (`lookaround run` with `[queue]`).
+    pub recorder: Option<crate::recorder::Recorder>,
     clock: Instant,
     /// Per-frame fusion time, for STATUS latencies (nanoseconds, newest last, bounded).
     pub fuse_ns: std::collections::VecDeque<u64>,
@@ -69,6 +71,7 @@ impl Inputs {
             map,
             counters: InputCounters::default(),
             last_pose: None,
+            recorder: None,
             clock: Instant::now(),
             fuse_ns: Default::default(),
             arrival_to_fused_ns: Default::default(),
@@ -160,6 +163,9 @@ impl Inputs {
                 Ok(stats) => {
                     self.counters.frames_fused += 1;
                     self.last_pose = Some(synced.odom_from_base);
+                    if let Some(recorder) = &mut self.recorder {
+                        recorder.offer(&synced);
+                    }
                     push_bounded(&mut self.fuse_ns, started.elapsed().as_nanos() as u64);
                     if let Some(i) = self
                         .arrivals
