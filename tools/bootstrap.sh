@@ -26,6 +26,9 @@ command -v javac >/dev/null || need_pkgs+=(default-jdk-headless)
 command -v ip >/dev/null || need_pkgs+=(iproute2)
 command -v sysctl >/dev/null || need_pkgs+=(procps)
 command -v Xvfb >/dev/null || need_pkgs+=(xvfb)
+# python3 and its venv module (Debian splits ensurepip into python3-venv).
+command -v python3 >/dev/null || need_pkgs+=(python3)
+python3 -c 'import ensurepip, venv' 2>/dev/null || need_pkgs+=(python3-venv)
 if [ ${#need_pkgs[@]} -gt 0 ]; then
     is_root || die "missing Debian packages: ${need_pkgs[*]} (run: sudo apt-get install -y ${need_pkgs[*]})"
     say "installing Debian packages: ${need_pkgs[*]}"

@@ -1,6 +1,6 @@
 //! Conversions between message poses and `nalgebra` isometries, checked.
 
-use lcm_types::lookaround::Pose3;
+use lcm_types::lookaround::{Odometry, Pose3, Twist3};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
 /// Why a message pose is not a rigid transform.
@@ -51,6 +51,20 @@ pub fn pose_from_isometry(iso: &Isometry3<f64>) -> Pose3 {
     Pose3 {
         position_m: [t.x, t.y, t.z],
         orientation_xyzw: [q.i, q.j, q.k, q.w],
+    }
+}
+
+/// An odometry message with only the pose (`odom` → `base_link`): what the simulator publishes and what
+/// the frame queue keeps beside each keyframe. No twist, no covariances.
+pub fn odometry_message(stamp_ns: i64, odom_from_base: &Isometry3<f64>) -> Odometry {
+    Odometry {
+        stamp_ns,
+        frame_id: "odom".into(),
+        child_frame_id: "base_link".into(),
+        pose: pose_from_isometry(odom_from_base),
+        twist: Twist3::default(),
+        pose_covariance: [[0.0; 6]; 6],
+        twist_covariance: [[0.0; 6]; 6],
     }
 }
 

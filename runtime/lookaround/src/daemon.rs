@@ -20,7 +20,7 @@ use lookaround_ports::{OutputPort, Ports};
 use serde::Deserialize;
 
 use crate::config::Config;
-use crate::pipeline::{Inputs, percentile};
+use crate::pipeline::{Inputs, percentile, push_bounded};
 
 /// Which policy chooses the long-term goals.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
@@ -199,8 +199,11 @@ pub struct Daemon {
     pub counters: DaemonCounters,
     pub goals: Vec<ChosenGoal>,
     pub trajectory: Vec<Point2>,
-    /// Where the robot has been, at least `VISITED_SPACING_M` apart (for `assume_free_radius_m`).
-    visited: Vec<Point2>,
+    /// Explored-grid cells within `assume_free_radius_m` of where the robot has been, row-major like the
+    /// map's explored grid; stamped as the robot moves, read by every replan.
+    assumed_free: Vec<bool>,
+    /// Where the last disc was stamped into `assumed_free`.
+    last_stamp: Option<Point2>,
     /// Goals reached (frontier goals near these are not chosen again).
     reached: Vec<Point2>,
     current: Option<ChosenGoal>,
@@ -219,7 +222,6 @@ pub struct Daemon {
 
 const MAX_KEPT_GOALS: usize = 4096;
 const MAX_TRAJECTORY: usize = 100_000;
-const VISITED_SPACING_M: f64 = 0.25;
 
 impl Daemon {
     /// Opens the ports and loads the policy; a wrong model or config is an error here, at start.
@@ -227,6 +229,7 @@ impl Daemon {
         let d = config.daemon.clone();
         d.validate()?;
         let mut inputs = Inputs::open(ports, config, config.sync.clone())?;
+        let explored_cells = inputs.map.explored_view().state.len();
         inputs.recorder = config
             .queue
             .clone()
@@ -252,7 +255,8 @@ impl Daemon {
             counters: DaemonCounters::default(),
             goals: Vec::new(),
             trajectory: Vec::new(),
-            visited: Vec::new(),
+            assumed_free: vec![false; explored_cells],
+            last_stamp: None,
             reached: Vec::new(),
             current: None,
             steps_since_replan: 0,
@@ -326,8 +330,12 @@ impl Daemon {
 
     /// Frames the input half has finished with: fused, refused by the map, or dropped by the synchroniser.
     pub fn frames_accounted(&self) -> u64 {
-        let c = &self.inputs.counters;
-        c.frames_fused + c.rejected.values().sum::<u64>() + self.inputs.sync.counters().frames_dropped()
+        self.inputs.counters.frames_fused + self.frames_dropped()
+    }
+
+    /// Frames refused by the map or dropped by the synchroniser.
+    fn frames_dropped(&self) -> u64 {
+        self.inputs.counters.rejected.values().sum::<u64>() + self.inputs.sync.counters().frames_dropped()
     }
 
     /// The robot's pose in the map frame, once a frame was fused.
@@ -356,13 +364,7 @@ impl Daemon {
         if self.trajectory.len() < MAX_TRAJECTORY {
             self.trajectory.push(pose.position());
         }
-        let far = self
-            .visited
-            .iter()
-            .all(|v| v.distance_m(pose.position()) >= VISITED_SPACING_M);
-        if far && self.visited.len() < MAX_TRAJECTORY {
-            self.visited.push(pose.position());
-        }
+        self.stamp_assumed_free(pose.position());
         self.last_pose = Some(pose);
         let (step_m, step_rad) = (
             self.config.step_distance_m,
@@ -384,18 +386,42 @@ impl Daemon {
         }
     }
 
+    /// Marks the cells within `assume_free_radius_m` of `p`, once the robot has moved a cell since the last
+    /// stamp (so the work per frame is one disc at most, and none while it stands still).
+    fn stamp_assumed_free(&mut self, p: Point2) {
+        let view = self.inputs.map.explored_view();
+        let (cell_m, n, min_xy_m) = (view.cell_m, view.side as i64, view.min_xy_m);
+        if self.last_stamp.is_some_and(|s| s.distance_m(p) < cell_m) {
+            return;
+        }
+        self.last_stamp = Some(p);
+        let r = (self.config.assume_free_radius_m / cell_m).round() as i64;
+        let ci = ((p.x_m - min_xy_m[0]) / cell_m).floor() as i64;
+        let cj = ((p.y_m - min_xy_m[1]) / cell_m).floor() as i64;
+        for j in (cj - r).max(0)..=(cj + r).min(n - 1) {
+            for i in (ci - r).max(0)..=(ci + r).min(n - 1) {
+                if (i - ci).pow(2) + (j - cj).pow(2) <= r * r {
+                    self.assumed_free[(j * n + i) as usize] = true;
+                }
+            }
+        }
+    }
+
     /// The explored space around the robot as the planner's grid.
     fn plan_grid(&self, centre: Point2) -> anyhow::Result<Grid> {
         let view = self.inputs.map.explored_view();
         let side = ((self.config.plan_window_m / view.cell_m).round() as usize).clamp(16, 4096);
         let i0 = ((centre.x_m - view.min_xy_m[0]) / view.cell_m).floor() as i64 - side as i64 / 2;
         let j0 = ((centre.y_m - view.min_xy_m[1]) / view.cell_m).floor() as i64 - side as i64 / 2;
+        let n = view.side as i64;
         let mut cells = Vec::with_capacity(side * side);
         for j in j0..j0 + side as i64 {
             for i in i0..i0 + side as i64 {
                 cells.push(match view.get(i, j) {
                     Some(CELL_FREE) => Cell::Free,
                     Some(CELL_OCCUPIED) => Cell::Occupied,
+                    // Unknown, but the robot has stood within assume_free_radius_m of it.
+                    Some(_) if self.assumed_free[(j * n + i) as usize] => Cell::Free,
                     _ => Cell::Unknown,
                 });
             }
@@ -404,24 +430,6 @@ impl Daemon {
             view.min_xy_m[0] + i0 as f64 * view.cell_m,
             view.min_xy_m[1] + j0 as f64 * view.cell_m,
         );
-        let r = (self.config.assume_free_radius_m / view.cell_m).round() as i64;
-        let n = side as i64;
-        for v in self
-            .visited
-            .iter()
-            .chain(self.last_pose.map(|p| p.position()).as_ref())
-        {
-            let ci = ((v.x_m - origin.x_m) / view.cell_m).floor() as i64;
-            let cj = ((v.y_m - origin.y_m) / view.cell_m).floor() as i64;
-            for j in (cj - r).max(0)..=(cj + r).min(n - 1) {
-                for i in (ci - r).max(0)..=(ci + r).min(n - 1) {
-                    let cell = &mut cells[(j * n + i) as usize];
-                    if *cell == Cell::Unknown && (i - ci).pow(2) + (j - cj).pow(2) <= r * r {
-                        *cell = Cell::Free;
-                    }
-                }
-            }
-        }
         Ok(Grid::new(side, side, view.cell_m, origin, cells)?)
     }
 
@@ -553,7 +561,7 @@ impl Daemon {
                 queue_problem = Some(format!("frame queue: {e}"));
             }
         }
-        let dropped = s.frames_dropped() + c.rejected.values().sum::<u64>();
+        let dropped = self.frames_dropped();
         let (health, detail) = if self.counters.replans == 0 && self.counters.replans_failed > 0 {
             (
                 Status::HEALTH_DEGRADED,
@@ -640,13 +648,6 @@ impl Daemon {
             objects,
         }
     }
-}
-
-fn push_bounded(q: &mut VecDeque<u64>, v: u64) {
-    if q.len() >= crate::pipeline::LATENCY_WINDOW {
-        q.pop_front();
-    }
-    q.push_back(v);
 }
 
 /// Whether a path now crosses a cell the map has seen occupied.

@@ -50,7 +50,8 @@ pub struct Inputs {
 /// Samples kept for latency percentiles.
 pub const LATENCY_WINDOW: usize = 512;
 
-fn push_bounded(q: &mut std::collections::VecDeque<u64>, v: u64) {
+/// Appends a latency sample, dropping the oldest beyond `LATENCY_WINDOW`.
+pub fn push_bounded(q: &mut std::collections::VecDeque<u64>, v: u64) {
     if q.len() >= LATENCY_WINDOW {
         q.pop_front();
     }

@@ -7,8 +7,8 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 
 use anyhow::Context as _;
-use lcm_types::lookaround::{Detections, Odometry, RgbdFrame, Twist3};
-use lookaround_daemon::pose::pose_from_isometry;
+use lcm_types::lookaround::{Detections, Odometry, RgbdFrame};
+use lookaround_daemon::pose::odometry_message;
 use lookaround_daemon::sync::Synced;
 use lookaround_queue::{FrameQueue, Keyframer, QueueConfig, QueueStats};
 
@@ -119,15 +119,7 @@ impl Recorder {
         let keyframe = Keyframe {
             frame: synced.frame.clone(),
             detections: synced.detections.clone(),
-            odometry: Odometry {
-                stamp_ns: synced.frame.stamp_ns,
-                frame_id: "odom".into(),
-                child_frame_id: "base_link".into(),
-                pose: pose_from_isometry(&synced.odom_from_base),
-                twist: Twist3::default(),
-                pose_covariance: [[0.0; 6]; 6],
-                twist_covariance: [[0.0; 6]; 6],
-            },
+            odometry: odometry_message(synced.frame.stamp_ns, &synced.odom_from_base),
         };
         match tx.try_send(keyframe) {
             Ok(()) => self.keyframes += 1,

@@ -6,8 +6,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use lcm_types::lookaround::{Detection, Detections, Goal, MaskRle, Odometry, RgbdFrame, Twist3};
-use lookaround_daemon::pose::pose_from_isometry;
+use lcm_types::lookaround::{Detection, Detections, Goal, MaskRle, Odometry, RgbdFrame};
+use lookaround_daemon::pose::{odometry_message, pose_from_isometry};
 use lookaround_ports::{InputPort, OutputPort, Ports};
 use lookaround_sim::{Action, Observation, PathFollower, Sim};
 use rand::{RngExt as _, SeedableRng as _};
@@ -199,15 +199,7 @@ pub fn publish(ports: &mut SimPorts, obs: &Observation, sequence: i64, stamp_ns:
 
 /// The observation's odometry as a driver publishes it (the odometry frame is the map frame).
 pub fn odometry(obs: &Observation, stamp_ns: i64) -> Odometry {
-    Odometry {
-        stamp_ns,
-        frame_id: "odom".into(),
-        child_frame_id: "base_link".into(),
-        pose: pose_from_isometry(&obs.odom_from_base),
-        twist: Twist3::default(),
-        pose_covariance: [[0.0; 6]; 6],
-        twist_covariance: [[0.0; 6]; 6],
-    }
+    odometry_message(stamp_ns, &obs.odom_from_base)
 }
 
 /// The observation's colour and depth as a RealSense driver publishes them.
