@@ -222,6 +222,8 @@ pub struct Daemon {
 
 const MAX_KEPT_GOALS: usize = 4096;
 const MAX_TRAJECTORY: usize = 100_000;
+/// The robot moves this far between two stamps of `assume_free_radius_m` discs, metres.
+const STAMP_SPACING_M: f64 = 0.25;
 
 impl Daemon {
     /// Opens the ports and loads the policy; a wrong model or config is an error here, at start.
@@ -386,12 +388,12 @@ impl Daemon {
         }
     }
 
-    /// Marks the cells within `assume_free_radius_m` of `p`, once the robot has moved a cell since the last
-    /// stamp (so the work per frame is one disc at most, and none while it stands still).
+    /// Marks the cells within `assume_free_radius_m` of `p`, once the robot has moved `STAMP_SPACING_M` since
+    /// the last stamp (so the work per frame is one disc at most, and none while it stands still).
     fn stamp_assumed_free(&mut self, p: Point2) {
         let view = self.inputs.map.explored_view();
         let (cell_m, n, min_xy_m) = (view.cell_m, view.side as i64, view.min_xy_m);
-        if self.last_stamp.is_some_and(|s| s.distance_m(p) < cell_m) {
+        if self.last_stamp.is_some_and(|s| s.distance_m(p) < STAMP_SPACING_M) {
             return;
         }
         self.last_stamp = Some(p);
