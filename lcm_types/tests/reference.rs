@@ -39,7 +39,7 @@ fn fingerprints_equal_lcm_gen() {
     let tools = tools();
     let py = reference_python(&tools);
     let names: Vec<String> = lcm_types::registry().iter().map(|t| t.name.to_owned()).collect();
-    assert_eq!(names.len(), 13, "every lookaround type is registered: {names:?}");
+    assert_eq!(names.len(), 15, "every lookaround type is registered: {names:?}");
     let reference = tools.python_hashes(py.path(), &names).unwrap();
     for info in lcm_types::registry() {
         assert_eq!(

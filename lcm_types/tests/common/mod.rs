@@ -210,6 +210,52 @@ pub fn lookaround_cases() -> Vec<Case> {
         num_objects: 2,
         objects: vec![object(1, 0), object(2, 5)],
     };
+    let snapshot_object = ObjectSnapshot {
+        id: 1 << 40,
+        class_id: 3,
+        num_scores: 7,
+        num_observations: 40,
+        mean_class_scores: vec![0.1, 0.1, 0.1, 0.5, 0.1, 0.05, 0.05],
+        num_samples: 2,
+        sampled_class_scores: vec![
+            vec![0.0, 0.2, 0.1, 0.6, 0.0, 0.05, 0.05],
+            vec![0.2, 0.0, 0.1, 0.4, 0.2, 0.05, 0.05],
+        ],
+        entropy: 1.5,
+        cosine: 0.1,
+        euclidean: 0.3,
+        count: 2.0,
+        num_voxels: 3,
+        voxels: vec![[10, -4, 0], [11, -4, 0], [11, -4, 1]],
+    };
+    let snapshot = MapSnapshot {
+        stamp_ns: 1_700_000_000_000_000_001,
+        frame_id: "odom".into(),
+        reason: "session_end".into(),
+        voxel_size_m: 0.05,
+        num_classes: 7,
+        class_names: [
+            "couch",
+            "potted_plant",
+            "bed",
+            "dining_table",
+            "toilet",
+            "tv",
+            "background",
+        ]
+        .map(String::from)
+        .to_vec(),
+        score_kind: "entropy".into(),
+        size_cells: 4,
+        resolution_m: 0.1,
+        origin_xy_m: [-0.2, 0.0],
+        num_cells: 16,
+        disagreement: (0..16).map(|i| i as f32 / 16.0).collect(),
+        explored: (0..16).map(|i| (i % 2) as f32 * 0.5).collect(),
+        agent_yaw_rad: -1.25,
+        num_objects: 1,
+        objects: vec![snapshot_object],
+    };
     let mut cases = vec![
         case(&Pose3::default()),
         case(&pose),
@@ -237,6 +283,9 @@ pub fn lookaround_cases() -> Vec<Case> {
         case(&dmap.objects[0]),
         case(&dmap),
         case(&DisagreementMap::default()),
+        case(&snapshot.objects[0]),
+        case(&snapshot),
+        case(&MapSnapshot::default()),
     ];
     let mut big = case(&examples::rgbd_frame(640, 480, 2));
     big.json = None;

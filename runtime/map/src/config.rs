@@ -21,6 +21,18 @@ pub enum ScoreKind {
     Count,
 }
 
+impl ScoreKind {
+    /// The name used in configuration and files: "entropy", "cosine", "euclidean" or "count".
+    pub fn name(self) -> &'static str {
+        match self {
+            ScoreKind::Entropy => "entropy",
+            ScoreKind::Cosine => "cosine",
+            ScoreKind::Euclidean => "euclidean",
+            ScoreKind::Count => "count",
+        }
+    }
+}
+
 /// The semantic voxel map and everything derived from it.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -30,10 +30,10 @@ pub use error::MapError;
 pub use input::{DepthImage, Detection, Frame, MAX_TRANSLATION_M, MaskView, PinholeIntrinsics};
 pub use map::{CELL_FREE, CELL_OCCUPIED, CELL_UNKNOWN, ExploredView};
 pub use map::{
-    FrameStats, MAX_IMAGE_WIDTH, MapStats, ObjectSummary, PointDetection, RewardMark, Rewards, SemanticMap,
-    TopDownMaps, score_max, score_of,
+    FrameStats, MAX_IMAGE_WIDTH, MapStats, ObjectDetail, ObjectSummary, PointDetection, RewardMark, Rewards,
+    SemanticMap, TopDownMaps, score_max, score_of,
 };
 pub use objects::{Scores, cosine_distance, entropy, euclidean_distance, object_bytes};
-pub use snapshot::{Snapshot, write_npy_f32, write_npy_u16};
+pub use snapshot::{Snapshot, class_names, write_npy_f32, write_npy_u16};
 pub use topdown::{COLUMN_ENTRY_BYTES, COLUMN_FIXED_BYTES};
 pub use voxels::{BLOCK_BYTES, BLOCK_VOXELS, VOXEL_BYTES};

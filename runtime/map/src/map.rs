@@ -1252,6 +1252,35 @@ impl SemanticMap {
         out
     }
 
+    /// Every live object with its summary, stored class-score vectors and voxel keys, by id: what a map
+    /// snapshot for reconciliation holds (walks each object's voxels; O(voxels), allocates the output).
+    pub fn object_details(&self) -> Vec<ObjectDetail> {
+        let voxels = self.object_voxels();
+        let mut details: Vec<ObjectDetail> = self
+            .objects()
+            .into_iter()
+            .zip(voxels)
+            .map(|(summary, (id, voxels))| {
+                debug_assert_eq!(summary.id, id);
+                ObjectDetail {
+                    summary,
+                    samples: Vec::new(),
+                    voxels,
+                }
+            })
+            .collect();
+        for o in 0..self.objects.capacity() as u32 {
+            if !self.objects.is_live(o) {
+                continue;
+            }
+            let id = self.objects.id[o as usize];
+            if let Ok(i) = details.binary_search_by_key(&id, |d| d.summary.id) {
+                details[i].samples = self.objects.samples_of(o).to_vec();
+            }
+        }
+        details
+    }
+
     /// Voxel keys of every live object, by id (for tests and re-projection).
     pub fn object_voxels(&self) -> Vec<(u64, Vec<[i32; 3]>)> {
         let mut out = Vec::new();
@@ -1339,6 +1368,18 @@ pub struct ObjectSummary {
     pub mean_scores: Vec<f64>,
     /// The four disagreement scores.
     pub scores: Scores,
+}
+
+/// An object with what reconciliation projects back into the frames.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectDetail {
+    /// Geometry, store summary and scores.
+    pub summary: ObjectSummary,
+    /// The stored class-score vectors, `num_classes` floats each (all assigned detections up to
+    /// `MapConfig::samples_per_object`, a uniform sample of them beyond).
+    pub samples: Vec<f32>,
+    /// Voxel keys: voxel (i, j, k) covers `[i, i + 1) × voxel_size_m` in x, likewise y and z.
+    pub voxels: Vec<[i32; 3]>,
 }
 
 /// The configured score of an object.

@@ -239,6 +239,13 @@ impl ObjectPool {
         self.samples.copy_within(src..src + c, dst);
     }
 
+    /// The stored class-score vectors of the slot, `classes` floats each, in storage order.
+    pub fn samples_of(&self, slot: u32) -> &[f32] {
+        let s = slot as usize;
+        let base = s * self.samples_cap * self.classes;
+        &self.samples[base..base + usize::from(self.sample_len[s]) * self.classes]
+    }
+
     /// Mean normalised class-score vector (zeros before the first observation).
     pub fn mean(&self, slot: u32, out: &mut [f64]) {
         let s = slot as usize;

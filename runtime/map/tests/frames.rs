@@ -126,6 +126,36 @@ fn a_rendered_room_gives_objects_inside_their_boxes_and_explored_floor() {
     );
     assert!(td.explored.iter().filter(|v| **v > 0.0).count() > 100);
     assert!(td.explored.contains(&1.0), "the agent is drawn");
+    // The details a snapshot stores agree with the summaries: same objects, voxels, and stored vectors whose
+    // count is the observations up to the store's size and whose mean is the mean when nothing was sampled.
+    let details = map.object_details();
+    let classes = map.config().num_classes;
+    let cap = map.config().samples_per_object;
+    assert_eq!(details.len(), objects.len());
+    for (d, o) in details.iter().zip(&objects) {
+        assert_eq!(&d.summary, o);
+        assert_eq!(d.voxels.len(), o.voxels as usize);
+        assert_eq!(d.samples.len() % classes, 0);
+        let n = d.samples.len() / classes;
+        assert_eq!(n as u64, o.observations.min(cap as u64), "object {}", o.id);
+        if o.observations as usize <= cap {
+            for c in 0..classes {
+                let mean = d
+                    .samples
+                    .iter()
+                    .skip(c)
+                    .step_by(classes)
+                    .map(|v| f64::from(*v))
+                    .sum::<f64>()
+                    / n as f64;
+                assert!(
+                    (mean - o.mean_scores[c]).abs() < 1e-5,
+                    "object {} class {c}",
+                    o.id
+                );
+            }
+        }
+    }
     // H is the per-column sum of the object scores: recompute it from the objects' voxels.
     let total: f64 = map.total_disagreement();
     assert!(total > 0.0);

@@ -63,6 +63,10 @@ pub struct QueueConfig {
     pub chunk_max_s: f64,
     /// zstd compression level of the chunks (1 fastest ..= 19; 3 is zstd's default).
     pub zstd_level: u32,
+    /// A snapshot of the semantic map (objects with voxels and stored class scores, H, M; topic
+    /// `LOOKAROUND_MAP`) is recorded this often while recording, seconds, and always when the session ends.
+    /// 0: only at the end.
+    pub map_snapshot_period_s: f64,
 }
 
 impl Default for QueueConfig {
@@ -77,6 +81,7 @@ impl Default for QueueConfig {
             chunk_bytes: 4 * MIB,
             chunk_max_s: 10.0,
             zstd_level: 3,
+            map_snapshot_period_s: 300.0,
         }
     }
 }
@@ -167,6 +172,12 @@ impl QueueConfig {
             "queue.zstd_level",
             self.zstd_level,
             "1 ..= 19",
+        )?;
+        check(
+            self.map_snapshot_period_s.is_finite() && self.map_snapshot_period_s >= 0.0,
+            "queue.map_snapshot_period_s",
+            self.map_snapshot_period_s,
+            "finite and >= 0 (0: only at session end)",
         )
     }
 }

@@ -7,8 +7,11 @@
 //! is readable by the standard MCAP tools: message and schema encoding `lcm`, the `.lcm` source as schema
 //! data, the fingerprint in the channel metadata.
 //!
-//! Not for: transport (the daemon hands plain records in; this crate knows no LCM URL or port), reading or
-//! exporting sessions for people (`lookaround queue`, later), or threads (the caller owns the thread; see
+//! Reading back: every message of a file in order ([`read_messages`], which also reads what a crash left),
+//! a file's topics, counts and time range ([`inspect`]), the sessions of a directory ([`sessions`]).
+//!
+//! Not for: transport (the daemon hands plain records in; this crate knows no LCM URL or port), decoding or
+//! exporting for people (`lookaround queue` does that), or threads (the caller owns the thread; see
 //! [`FrameQueue`]).
 //!
 //! Crash-safety rule: a file is written as `*.mcap.part` and renamed to `*.mcap` only once its summary is
@@ -21,6 +24,7 @@ mod error;
 pub mod files;
 mod keyframe;
 mod queue;
+mod read;
 mod recover;
 
 pub use config::{KeyframeConfig, QueueConfig};
@@ -28,5 +32,8 @@ pub use error::QueueError;
 pub use keyframe::{Keyframer, Pose2};
 pub use queue::{
     FINGERPRINT_KEY, FrameQueue, LCM_ENCODING, MAX_CHANNELS, QueueStats, Record, Written, free_bytes,
+};
+pub use read::{
+    End, FileInfo, FileState, MessageView, Session, TopicCount, inspect, read_messages, sessions,
 };
 pub use recover::{Recovery, recover_part};

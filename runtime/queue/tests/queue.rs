@@ -354,3 +354,80 @@ fn recovery_of_a_cut_file_keeps_exactly_the_complete_chunks() {
         })
         .unwrap();
 }
+
+#[test]
+fn reading_back_lists_sessions_counts_topics_and_reads_a_cut_file_to_its_last_chunk() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = QueueConfig {
+        chunk_bytes: 32 * 1024,
+        budget_bytes: 4 << 20,
+        ..small_config(dir.path())
+    };
+    // Session one: closed, rotated into several files.
+    let mut queue = FrameQueue::open_at(config.clone(), SESSION_NS).unwrap();
+    for i in 0..200 {
+        write_noise(&mut queue, i, 1000, 1_000_000);
+    }
+    let odom = Odometry {
+        stamp_ns: 5,
+        ..Odometry::default()
+    };
+    queue
+        .write_message("LOOKAROUND_ODOM", &odom, T0_NS + 500_000_000)
+        .unwrap();
+    queue.close().unwrap();
+    // Session two: killed with one flushed chunk and one open.
+    let mut queue = FrameQueue::open_at(config, SESSION_NS + 3_600_000_000_000).unwrap();
+    for i in 0..10 {
+        write_noise(&mut queue, i, 1000, 1_000_000);
+    }
+    queue.flush().unwrap();
+    for i in 10..15 {
+        write_noise(&mut queue, i, 1000, 1_000_000);
+    }
+    std::mem::forget(queue);
+
+    let sessions = lookaround_queue::sessions(dir.path()).unwrap();
+    let names: Vec<&str> = sessions.iter().map(|s| s.name.as_str()).collect();
+    assert_eq!(names, ["session-20231114T221320Z", "session-20231114T231320Z"]);
+    let first: Vec<_> = sessions[0]
+        .files
+        .iter()
+        .map(|p| lookaround_queue::inspect(p).unwrap())
+        .collect();
+    assert!(first.len() >= 2, "session one rotated: {first:?}");
+    assert!(
+        first
+            .iter()
+            .all(|f| f.state == lookaround_queue::FileState::Complete && f.stopped.is_none())
+    );
+    let noise_total: u64 = first.iter().map(|f| f.count("NOISE")).sum();
+    assert_eq!(noise_total, 200, "every message of the session is counted once");
+    assert_eq!(first.iter().map(|f| f.count("LOOKAROUND_ODOM")).sum::<u64>(), 1);
+    let last = first.last().unwrap();
+    assert_eq!(last.topics["LOOKAROUND_ODOM"].type_name, "lookaround.odometry_t");
+    assert_eq!(first[0].time_range_ns.unwrap().0, T0_NS);
+    assert_eq!(last.time_range_ns.unwrap().1, T0_NS + 500_000_000);
+    // The message reads back with its declared fingerprint, and decodes.
+    let mut seen = Vec::new();
+    let end = lookaround_queue::read_messages::<()>(&last.path, |m| {
+        if m.topic == "LOOKAROUND_ODOM" {
+            assert_eq!(m.fingerprint, Some(Odometry::FINGERPRINT));
+            seen.push(Odometry::decode(m.data).unwrap());
+        }
+        Ok(())
+    })
+    .unwrap();
+    assert_eq!(end, Ok(lookaround_queue::End::Complete));
+    assert_eq!(seen, [odom]);
+
+    // The killed session's .part reads as far as its flushed chunk, and says where it stopped.
+    assert_eq!(sessions[1].files.len(), 1);
+    let part = lookaround_queue::inspect(&sessions[1].files[0]).unwrap();
+    assert_eq!(part.state, lookaround_queue::FileState::Part);
+    assert_eq!(part.count("NOISE"), 10);
+    assert!(part.stopped.is_some(), "{part:?}");
+    // A reader callback's error stops the reading and comes back.
+    let stopped = lookaround_queue::read_messages(&first[0].path, |_| Err("enough")).unwrap();
+    assert_eq!(stopped, Err("enough"));
+}
