@@ -40,14 +40,17 @@ fi
 venv="$root/.venv"
 req="$root/tools/requirements.txt"
 stamp="$venv/.requirements.sha256"
-want="$(sha256sum "$req" | cut -d' ' -f1)"
+# The pins and models/ (installed editable: its code is live, its metadata is not) decide a reinstall.
+want="$(cat "$req" "$root/models/pyproject.toml" | sha256sum | cut -d' ' -f1)"
 if [ ! -x "$venv/bin/python" ]; then
     say "creating $venv"
     python3 -m venv "$venv"
 fi
 if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
-    say "installing Python packages from tools/requirements.txt"
+    # A fresh venv takes about 1.5 min here, most of it torch's ~3 GB of wheels.
+    say "installing Python packages from tools/requirements.txt, and models/ (editable)"
     "$venv/bin/pip" install -q --disable-pip-version-check -r "$req"
+    "$venv/bin/pip" install -q --disable-pip-version-check --no-deps -e "$root/models"
     echo "$want" >"$stamp"
 fi
 fi # only_network

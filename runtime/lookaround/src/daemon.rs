@@ -6,20 +6,17 @@
 //! at the input queues (oldest first, counted), never queued without bound.
 
 use std::collections::VecDeque;
-use std::f64::consts::{PI, TAU};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use lcm_types::lookaround::{Counter, DisagreementMap, Goal, ObjectSummary, StageLatency, Status};
-use lookaround_map::{CELL_FREE, CELL_OCCUPIED, ExploredView};
-use lookaround_plan::{
-    Cell, FrontierConfig, Grid, Planner, PlannerConfig, Point2, Pose2, RandomConfig, RandomGoals,
-};
+use lookaround_plan::{FrontierConfig, PlannerConfig, RandomConfig, RandomGoals};
 use lookaround_policy::{OnnxPolicy, PolicyInput};
 use lookaround_ports::{OutputPort, Ports};
 use serde::Deserialize;
 
 use crate::config::Config;
+use crate::navigate::{Navigator, goal_message, window_goal};
 use crate::pipeline::{Inputs, percentile, push_bounded};
 
 /// Which policy chooses the long-term goals.
@@ -162,27 +159,12 @@ impl std::fmt::Debug for GoalSource {
     }
 }
 
-/// What the daemon reports about itself.
+/// What the daemon reports about its outputs (the goal loop counts in `nav.counters`).
 #[derive(Debug, Default, Clone)]
 pub struct DaemonCounters {
-    pub steps: u64,
-    pub replans: u64,
-    pub replans_failed: u64,
-    pub goals_reached: u64,
-    pub paths_blocked: u64,
     /// Messages our own output ports could not send (too large, carrier error).
     pub send_errors: u64,
-    pub last_replan_error: Option<String>,
     pub last_send_error: Option<String>,
-}
-
-/// A goal as the daemon chose it, for summaries and pictures.
-#[derive(Debug, Clone)]
-pub struct ChosenGoal {
-    pub goal: Point2,
-    pub path: Vec<Point2>,
-    /// Path length when chosen, metres.
-    pub length_m: f64,
 }
 
 /// The daemon's state.
@@ -197,33 +179,13 @@ pub struct Daemon {
     /// The LCM instance under the ports, for its drop counters in STATUS.
     lcm: Option<std::sync::Arc<lookaround_lcm::Lcm>>,
     pub counters: DaemonCounters,
-    pub goals: Vec<ChosenGoal>,
-    pub trajectory: Vec<Point2>,
-    /// Explored-grid cells within `assume_free_radius_m` of where the robot has been, row-major like the
-    /// map's explored grid; stamped as the robot moves, read by every replan.
-    assumed_free: Vec<bool>,
-    /// Where the last disc was stamped into `assumed_free`.
-    last_stamp: Option<Point2>,
-    /// Goals reached (frontier goals near these are not chosen again).
-    reached: Vec<Point2>,
-    current: Option<ChosenGoal>,
-    steps_since_replan: u32,
-    /// After a failed replan, the step count at which to try again.
-    retry_at_step: u64,
-    last_pose: Option<Pose2>,
-    travelled_m: f64,
-    turned_rad: f64,
-    last_step_at: Instant,
+    /// The goal → plan → step loop: steps, replans, goals, trajectory.
+    pub nav: Navigator,
     next_status: Instant,
     next_disagreement: Instant,
     replan_ns: VecDeque<u64>,
     policy_ns: VecDeque<u64>,
 }
-
-const MAX_KEPT_GOALS: usize = 4096;
-const MAX_TRAJECTORY: usize = 100_000;
-/// The robot moves this far between two stamps of `assume_free_radius_m` discs, metres.
-const STAMP_SPACING_M: f64 = 0.25;
 
 impl Daemon {
     /// Opens the ports and loads the policy; a wrong model or config is an error here, at start.
@@ -231,7 +193,6 @@ impl Daemon {
         let d = config.daemon.clone();
         d.validate()?;
         let mut inputs = Inputs::open(ports, config, config.sync.clone())?;
-        let explored_cells = inputs.map.explored_view().state.len();
         inputs.recorder = config
             .queue
             .clone()
@@ -247,6 +208,7 @@ impl Daemon {
         let p = &config.ports;
         let now = Instant::now();
         Ok(Self {
+            nav: Navigator::new(&d, &inputs.map),
             goal_port: ports.output("/lookaround/goal:o", &p.goal)?,
             status_port: ports.output("/lookaround/status:o", &p.status)?,
             disagreement_port: ports.output("/lookaround/disagreement:o", &p.disagreement)?,
@@ -255,18 +217,6 @@ impl Daemon {
             source,
             lcm: ports.lcm_instance().cloned(),
             counters: DaemonCounters::default(),
-            goals: Vec::new(),
-            trajectory: Vec::new(),
-            assumed_free: vec![false; explored_cells],
-            last_stamp: None,
-            reached: Vec::new(),
-            current: None,
-            steps_since_replan: 0,
-            retry_at_step: 0,
-            last_pose: None,
-            travelled_m: 0.0,
-            turned_rad: 0.0,
-            last_step_at: now,
             next_status: now,
             next_disagreement: now,
             replan_ns: VecDeque::new(),
@@ -278,31 +228,10 @@ impl Daemon {
     pub fn turn(&mut self, wait: Duration) -> anyhow::Result<()> {
         let fused = self.inputs.pump(wait)?;
         if !fused.is_empty() {
-            self.count_steps();
-            let replan = match &self.current {
-                None => self.counters.steps >= self.retry_at_step,
-                Some(_) if self.steps_since_replan >= self.config.replan_steps => true,
-                Some(goal) => {
-                    // A goal that snapped to where the robot already stands (a policy pointing into space
-                    // not yet explored) is kept until the next scheduled replan, not "reached" at once.
-                    let reached = goal.length_m >= self.config.goal_reached_m
-                        && self
-                            .pose()
-                            .is_some_and(|p| p.position().distance_m(goal.goal) < self.config.goal_reached_m);
-                    if reached {
-                        self.counters.goals_reached += 1;
-                        if self.reached.len() < MAX_KEPT_GOALS {
-                            self.reached.push(goal.goal);
-                        }
-                    }
-                    let blocked = !reached && path_blocked(&self.inputs.map.explored_view(), &goal.path);
-                    if blocked {
-                        self.counters.paths_blocked += 1;
-                    }
-                    reached || blocked
-                }
-            };
-            if replan {
+            if let Some(odom_from_base) = self.inputs.last_pose {
+                self.nav.count_steps(&self.inputs.map, &odom_from_base);
+            }
+            if self.nav.wants_replan(&self.inputs.map) {
                 self.replan();
             }
         }
@@ -340,169 +269,40 @@ impl Daemon {
         self.inputs.counters.rejected.values().sum::<u64>() + self.inputs.sync.counters().frames_dropped()
     }
 
-    /// The robot's pose in the map frame, once a frame was fused.
-    pub fn pose(&self) -> Option<Pose2> {
-        self.last_pose
-    }
-
-    /// Turns the robot's motion since the last fused frame into policy steps: one per `step_distance_m`
-    /// travelled or `step_turn_deg` turned, or per `step_period_s` of time where configured.
-    fn count_steps(&mut self) {
-        let Some(odom_from_base) = self.inputs.last_pose else {
-            return;
-        };
-        let t = odom_from_base.translation.vector;
-        let (_, _, yaw_rad) = odom_from_base.rotation.euler_angles();
-        let pose = Pose2 {
-            x_m: t.x,
-            y_m: t.y,
-            yaw_rad,
-        };
-        if let Some(last) = self.last_pose {
-            self.travelled_m += last.position().distance_m(pose.position());
-            let dyaw = (pose.yaw_rad - last.yaw_rad + PI).rem_euclid(TAU) - PI;
-            self.turned_rad += dyaw.abs();
-        }
-        if self.trajectory.len() < MAX_TRAJECTORY {
-            self.trajectory.push(pose.position());
-        }
-        self.stamp_assumed_free(pose.position());
-        self.last_pose = Some(pose);
-        let (step_m, step_rad) = (
-            self.config.step_distance_m,
-            self.config.step_turn_deg.to_radians(),
-        );
-        loop {
-            if self.travelled_m >= step_m {
-                self.travelled_m -= step_m;
-            } else if self.turned_rad >= step_rad * 0.999 {
-                self.turned_rad = (self.turned_rad - step_rad).max(0.0);
-            } else if !(self.config.step_period_s > 0.0
-                && self.last_step_at.elapsed().as_secs_f64() >= self.config.step_period_s)
-            {
-                break;
-            }
-            self.last_step_at = Instant::now();
-            self.counters.steps += 1;
-            self.steps_since_replan += 1;
-        }
-    }
-
-    /// Marks the cells within `assume_free_radius_m` of `p`, once the robot has moved `STAMP_SPACING_M` since
-    /// the last stamp (so the work per frame is one disc at most, and none while it stands still).
-    fn stamp_assumed_free(&mut self, p: Point2) {
-        let view = self.inputs.map.explored_view();
-        let (cell_m, n, min_xy_m) = (view.cell_m, view.side as i64, view.min_xy_m);
-        if self.last_stamp.is_some_and(|s| s.distance_m(p) < STAMP_SPACING_M) {
-            return;
-        }
-        self.last_stamp = Some(p);
-        let r = (self.config.assume_free_radius_m / cell_m).round() as i64;
-        let ci = ((p.x_m - min_xy_m[0]) / cell_m).floor() as i64;
-        let cj = ((p.y_m - min_xy_m[1]) / cell_m).floor() as i64;
-        for j in (cj - r).max(0)..=(cj + r).min(n - 1) {
-            for i in (ci - r).max(0)..=(ci + r).min(n - 1) {
-                if (i - ci).pow(2) + (j - cj).pow(2) <= r * r {
-                    self.assumed_free[(j * n + i) as usize] = true;
-                }
-            }
-        }
-    }
-
-    /// The explored space around the robot as the planner's grid.
-    fn plan_grid(&self, centre: Point2) -> anyhow::Result<Grid> {
-        let view = self.inputs.map.explored_view();
-        let side = ((self.config.plan_window_m / view.cell_m).round() as usize).clamp(16, 4096);
-        let i0 = ((centre.x_m - view.min_xy_m[0]) / view.cell_m).floor() as i64 - side as i64 / 2;
-        let j0 = ((centre.y_m - view.min_xy_m[1]) / view.cell_m).floor() as i64 - side as i64 / 2;
-        let n = view.side as i64;
-        let mut cells = Vec::with_capacity(side * side);
-        for j in j0..j0 + side as i64 {
-            for i in i0..i0 + side as i64 {
-                cells.push(match view.get(i, j) {
-                    Some(CELL_FREE) => Cell::Free,
-                    Some(CELL_OCCUPIED) => Cell::Occupied,
-                    // Unknown, but the robot has stood within assume_free_radius_m of it.
-                    Some(_) if self.assumed_free[(j * n + i) as usize] => Cell::Free,
-                    _ => Cell::Unknown,
-                });
-            }
-        }
-        let origin = Point2::new(
-            view.min_xy_m[0] + i0 as f64 * view.cell_m,
-            view.min_xy_m[1] + j0 as f64 * view.cell_m,
-        );
-        Ok(Grid::new(side, side, view.cell_m, origin, cells)?)
-    }
-
     fn replan(&mut self) {
-        let Some(start) = self.pose() else { return };
         let started = Instant::now();
-        let result = self.choose_and_plan(start);
-        push_bounded(&mut self.replan_ns, started.elapsed().as_nanos() as u64);
-        self.steps_since_replan = 0;
-        match result {
-            Ok(chosen) => {
-                self.counters.replans += 1;
-                let goal = Goal {
-                    stamp_ns: wall_ns(),
-                    frame_id: "odom".into(),
-                    x_m: chosen.goal.x_m,
-                    y_m: chosen.goal.y_m,
-                    num_waypoints: chosen.path.len() as i32,
-                    path_xy_m: chosen.path.iter().map(|p| [p.x_m, p.y_m]).collect(),
-                    policy_name: self.config.policy.name().into(),
-                    replan_count: self.counters.replans as i64,
-                    steps_since_replan: 0,
-                };
-                let sent = self.goal_port.send(&goal);
-                self.count_send(sent, "GOAL");
-                if self.goals.len() < MAX_KEPT_GOALS {
-                    self.goals.push(chosen.clone());
+        let (source, map, policy_ns) = (&mut self.source, &self.inputs.map, &mut self.policy_ns);
+        let result = self.nav.replan(map, |grid, planner, start, reached| {
+            Ok(match source {
+                GoalSource::Frontier(config) => {
+                    lookaround_plan::frontier_goal_avoiding(grid, planner, start, config, reached)?.goal
                 }
-                self.current = Some(chosen);
-            }
-            Err(e) => {
-                self.counters.replans_failed += 1;
-                self.counters.last_replan_error = Some(format!("{e:#}"));
-                self.current = None;
-                // Look again after the robot has moved (or turned) one step.
-                self.retry_at_step = self.counters.steps + 1;
-            }
+                GoalSource::Random(random) => random.next_goal(planner, start)?,
+                GoalSource::Onnx(policy) => {
+                    let maps = map.topdown();
+                    let t = Instant::now();
+                    let g = policy.goal(&PolicyInput {
+                        disagreement: &maps.disagreement,
+                        explored: &maps.explored,
+                        yaw_rad: maps.agent_yaw_rad,
+                    })?;
+                    push_bounded(policy_ns, t.elapsed().as_nanos() as u64);
+                    window_goal(&maps, g.u, g.v)
+                }
+            })
+        });
+        let Some(result) = result else { return };
+        push_bounded(&mut self.replan_ns, started.elapsed().as_nanos() as u64);
+        if let Ok(chosen) = result {
+            let goal = goal_message(
+                &chosen,
+                self.config.policy.name(),
+                self.nav.counters.replans,
+                wall_ns(),
+            );
+            let sent = self.goal_port.send(&goal);
+            self.count_send(sent, "GOAL");
         }
-    }
-
-    fn choose_and_plan(&mut self, start: Pose2) -> anyhow::Result<ChosenGoal> {
-        let grid = self.plan_grid(start.position())?;
-        let planner = Planner::new(&grid, self.config.planner.clone())?;
-        let goal = match &mut self.source {
-            GoalSource::Frontier(config) => {
-                lookaround_plan::frontier_goal_avoiding(&grid, &planner, start, config, &self.reached)?.goal
-            }
-            GoalSource::Random(random) => random.next_goal(&planner, start)?,
-            GoalSource::Onnx(policy) => {
-                let maps = self.inputs.map.topdown();
-                let t = Instant::now();
-                let g = policy.goal(&PolicyInput {
-                    disagreement: &maps.disagreement,
-                    explored: &maps.explored,
-                    yaw_rad: maps.agent_yaw_rad,
-                })?;
-                push_bounded(&mut self.policy_ns, t.elapsed().as_nanos() as u64);
-                let side_m = maps.cell_m * maps.k as f64;
-                Point2::new(
-                    maps.window_min_xy_m[0] + f64::from(g.u) * side_m,
-                    maps.window_min_xy_m[1] + f64::from(g.v) * side_m,
-                )
-            }
-        };
-        let path = planner.plan(start, goal)?;
-        let goal = path.waypoints.last().copied().unwrap_or(goal);
-        Ok(ChosenGoal {
-            goal,
-            length_m: path.length_m,
-            path: path.waypoints,
-        })
     }
 
     /// The STATUS message now.
@@ -517,11 +317,11 @@ impl Daemon {
             ("frames_synced".into(), s.frames_synced),
             ("frames_depth_only".into(), s.frames_depth_only),
             ("port_decode_errors".into(), self.inputs.decode_errors()),
-            ("steps".into(), self.counters.steps),
-            ("replans".into(), self.counters.replans),
-            ("replans_failed".into(), self.counters.replans_failed),
-            ("goals_reached".into(), self.counters.goals_reached),
-            ("paths_blocked".into(), self.counters.paths_blocked),
+            ("steps".into(), self.nav.counters.steps),
+            ("replans".into(), self.nav.counters.replans),
+            ("replans_failed".into(), self.nav.counters.replans_failed),
+            ("goals_reached".into(), self.nav.counters.goals_reached),
+            ("paths_blocked".into(), self.nav.counters.paths_blocked),
             ("send_errors".into(), self.counters.send_errors),
             ("objects".into(), map.objects as u64),
             ("blocks_evicted".into(), map.evicted_blocks),
@@ -564,10 +364,10 @@ impl Daemon {
             }
         }
         let dropped = self.frames_dropped();
-        let (health, detail) = if self.counters.replans == 0 && self.counters.replans_failed > 0 {
+        let (health, detail) = if self.nav.counters.replans == 0 && self.nav.counters.replans_failed > 0 {
             (
                 Status::HEALTH_DEGRADED,
-                self.counters.last_replan_error.clone().unwrap_or_default(),
+                self.nav.counters.last_replan_error.clone().unwrap_or_default(),
             )
         } else if let Some(last) = &c.last_rejection {
             (Status::HEALTH_DEGRADED, format!("frames rejected; last: {last}"))
@@ -650,20 +450,6 @@ impl Daemon {
             objects,
         }
     }
-}
-
-/// Whether a path now crosses a cell the map has seen occupied.
-fn path_blocked(view: &ExploredView<'_>, path: &[Point2]) -> bool {
-    path.windows(2).any(|w| {
-        let (a, b) = (w[0], w[1]);
-        let n = (a.distance_m(b) / (view.cell_m * 0.5)).ceil().max(1.0) as usize;
-        (0..=n).any(|k| {
-            let s = k as f64 / n as f64;
-            let x = a.x_m + (b.x_m - a.x_m) * s;
-            let y = a.y_m + (b.y_m - a.y_m) * s;
-            view.at_m(x, y) == Some(CELL_OCCUPIED)
-        })
-    })
 }
 
 pub(crate) fn wall_ns() -> i64 {
@@ -772,9 +558,9 @@ impl Daemon {
             s.frames_fused,
             s.frames_dropped,
             self.inputs.map.stats().objects,
-            self.counters.steps,
-            self.counters.replans,
-            self.counters.replans_failed,
+            self.nav.counters.steps,
+            self.nav.counters.replans,
+            self.nav.counters.replans_failed,
             percentile(&self.inputs.fuse_ns, 50.0) as f64 / 1e6
         )
     }

@@ -204,7 +204,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         truth_path.push([obs.pose.x_m, obs.pose.y_m]);
 
         // The daemon takes the step: wait until the frame is accounted for (fused, rejected or dropped).
-        let replans_before = daemon.counters.replans;
+        let replans_before = daemon.nav.counters.replans;
         let deadline = Instant::now() + Duration::from_secs(2);
         while daemon.frames_accounted() < step + 1 - lost {
             if Instant::now() >= deadline {
@@ -213,7 +213,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             }
             daemon.turn(Duration::from_millis(5))?;
         }
-        if daemon.counters.replans > replans_before {
+        if daemon.nav.counters.replans > replans_before {
             // Give the new GOAL the moment it needs to cross the carrier.
             if let Some(goal) = sim_ports.goal.recv(Duration::from_millis(200))? {
                 driver.set_goal(&goal);
@@ -226,7 +226,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 args.steps,
                 daemon.inputs.map.explored_m2(),
                 daemon.inputs.map.stats().objects,
-                daemon.counters.replans,
+                daemon.nav.counters.replans,
                 percentile(&daemon.inputs.fuse_ns, 50.0) as f64 / 1e6
             );
         }
@@ -293,10 +293,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "objects_with_several_classes": torn,
         "total_disagreement": daemon.inputs.map.total_disagreement(),
         "score_kind": format!("{kind:?}").to_lowercase(),
-        "replans": daemon.counters.replans,
-        "replans_failed": daemon.counters.replans_failed,
-        "goals_reached": daemon.counters.goals_reached,
-        "goals": daemon.goals.iter().map(|g| [g.goal.x_m, g.goal.y_m]).collect::<Vec<_>>(),
+        "replans": daemon.nav.counters.replans,
+        "replans_failed": daemon.nav.counters.replans_failed,
+        "goals_reached": daemon.nav.counters.goals_reached,
+        "goals": daemon.nav.goals.iter().map(|g| [g.goal.x_m, g.goal.y_m]).collect::<Vec<_>>(),
         "fuse_ms": {"p50": ms(&daemon.inputs.fuse_ns, 50.0), "p99": ms(&daemon.inputs.fuse_ns, 99.0)},
         "arrival_to_fused_ms": {"p50": ms(&daemon.inputs.arrival_to_fused_ns, 50.0), "p99": ms(&daemon.inputs.arrival_to_fused_ns, 99.0)},
         "replan_ms": {"p50": replan50, "p99": replan99},
@@ -322,7 +322,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     println!(
         "  replans        {} ({} failed), {} goals reached",
-        daemon.counters.replans, daemon.counters.replans_failed, daemon.counters.goals_reached
+        daemon.nav.counters.replans, daemon.nav.counters.replans_failed, daemon.nav.counters.goals_reached
     );
     println!(
         "  latency        fuse p50 {:.1} / p99 {:.1} ms; frame arrival to map updated p50 {:.1} / p99 {:.1} ms; replan p50 {replan50:.1} / p99 {replan99:.1} ms",
@@ -336,7 +336,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     } else {
         println!("  drops          {} lost in transit; {}", lost, drops.join(", "));
     }
-    if let Some(e) = &daemon.counters.last_replan_error {
+    if let Some(e) = &daemon.nav.counters.last_replan_error {
         println!("  last replan error: {e}");
     }
     if let Some(q) = &queue {
@@ -385,7 +385,7 @@ fn picture(
         }
     }
     view.polyline(truth_path, [0, 0, 0]);
-    for g in &daemon.goals {
+    for g in &daemon.nav.goals {
         let (x, y) = view.to_px([g.goal.x_m, g.goal.y_m]);
         for d in -5..=5 {
             let d = f64::from(d);

@@ -4,7 +4,9 @@
 mod config;
 mod daemon;
 mod demo;
+mod gym;
 mod map;
+mod navigate;
 mod pipeline;
 mod recorder;
 mod sim;
@@ -35,6 +37,8 @@ enum Command {
     Map(map::Args),
     /// Decode live traffic or a log: a table of channels, or one JSON object per message.
     Spy(spy::Args),
+    /// The simulator, map and goal loop stepped one policy decision at a time over stdin/stdout (training).
+    Gym(gym::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -45,5 +49,6 @@ fn main() -> anyhow::Result<()> {
         Command::Spy(args) => spy::run(&args),
         Command::Sim(args) => sim::run(&args),
         Command::Map(args) => map::run(&args),
+        Command::Gym(args) => gym::run(&args),
     }
 }

@@ -1,0 +1,221 @@
+"""Trains one exploration policy with PPO (stable-baselines3) in the simulator and exports it to ONNX.
+
+    python -m lookaround_models.train --reward lookaround-entropy --seed 0 --total-decisions 6250
+    lookaround-train --reward coverage --seed 1 --out-dir runs/coverage-1
+
+One step of PPO is one policy decision (up to N_replanning = 40 simulator steps, see ``gym_env``).
+Everything a run writes goes under ``--out-dir``:
+
+    progress.csv            SB3's metrics per update (rollout/ep_rew_mean, train/approx_kl, ...) and ours
+                            (episode/explored_m2, episode/total_disagreement, episode/objects, time/sim_steps)
+    checkpoints/ppo_*.zip   every ``--checkpoint-every`` decisions (model, optimiser; ``--resume`` takes one)
+    ppo_final.zip           the last state
+    policy.pt               the network's state_dict (``export_policy --checkpoint`` takes it)
+    policy.onnx             what the daemon's ``onnx`` policy loads (``[daemon] model_path``)
+    args.json               the arguments of the run
+    resume-<decision>/      progress.csv of a run resumed at that decision
+"""
+
+import argparse
+import ast
+import inspect
+import itertools
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import VecMonitor
+
+from lookaround_models.export_policy import export
+from lookaround_models.gym_env import REWARDS, LookaroundVecEnv
+from lookaround_models.sb3_policy import PaperPolicy
+
+
+@dataclass
+class Args:
+    """Arguments of one training run (every field is a ``--flag``; underscores become dashes)."""
+
+    reward: str = "lookaround-entropy"
+    """The policy, by its reward: lookaround-{entropy,cosine,euclidean,count}, seal, curiosity, informative,
+    coverage."""
+    seed: int = 0
+    """Seed of torch, of the scene draw and of PPO's sampling."""
+    total_decisions: int = 6250
+    """PPO steps (policy decisions) to train for; 6250 decisions of 40 steps are 250,000 simulator steps."""
+    n_envs: int = 2
+    """Simulator children stepped in parallel (one core each)."""
+    n_steps: int = 16
+    """Decisions per environment per rollout (about two episodes of 300 steps)."""
+    batch_size: int = 8
+    """Minibatch size of each PPO epoch (n_envs * n_steps / batch_size minibatches)."""
+    learning_rate: float = 2.5e-5
+    """Adam's learning rate (paper: 2.5e-5)."""
+    gamma: float = 0.99
+    """Discount per decision (paper: 0.99)."""
+    gae_lambda: float = 0.95
+    """GAE's tau (paper: 0.95)."""
+    clip_range: float = 0.2
+    """PPO's clip (paper: 0.2)."""
+    n_epochs: int = 4
+    """PPO epochs per rollout (paper: 4)."""
+    vf_coef: float = 0.5
+    """Value-loss coefficient (paper: 0.5)."""
+    ent_coef: float = 0.001
+    """Entropy coefficient (paper: 0.001)."""
+    max_grad_norm: float = 0.5
+    """Gradient-norm clip (paper: 0.5)."""
+    episode_steps: int = 300
+    """Simulator steps per episode (paper: 300)."""
+    config: str = ""
+    """A lookaround TOML ([map], [daemon], [sim]) for the simulator children; the defaults if empty."""
+    binary: str = ""
+    """The lookaround binary; $LOOKAROUND_BIN, else target/release, else target/debug if empty."""
+    out_dir: str = ""
+    """Where the run writes; runs/<reward>-<seed> if empty."""
+    checkpoint_every: int = 1000
+    """Decisions between checkpoints."""
+    resume: str = ""
+    """A checkpoint zip to continue from (its step count and optimiser state carry on)."""
+    torch_threads: int = 0
+    """Torch's intra-op threads; 0: the cores this process may run on (rollouts and updates alternate)."""
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    """``--field value`` for every field of ``Args``, with its docstring as help."""
+
+    docs: dict[str, str] = {}
+    tree = ast.parse(inspect.getsource(Args))
+    body = tree.body[0].body
+    for a, b in itertools.pairwise(body):
+        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
+            docs[a.target.id] = b.value.value
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    defaults = Args()
+    for f in fields(Args):
+        default = getattr(defaults, f.name)
+        parser.add_argument(
+            "--" + f.name.replace("_", "-"),
+            type=type(default),
+            default=default,
+            help=f"{docs.get(f.name, '')} ({default!r})",
+        )
+    args = Args(**vars(parser.parse_args(argv)))
+    if args.reward not in REWARDS:
+        parser.error(f"--reward {args.reward}: expected one of {', '.join(REWARDS)}")
+    return args
+
+
+class EpisodeStats(BaseCallback):
+    """Logs what each finished episode did in the map, and prints a progress line with the running return."""
+
+    def __init__(self, total: int):
+        super().__init__()
+        self.total = total
+        self.returns: list[float] = []
+        self.sim_steps = 0
+        self.started = time.monotonic()
+
+    def _on_step(self) -> bool:
+        for info in self.locals["infos"]:
+            self.sim_steps += info["decision_steps"]
+            if "episode" not in info:
+                continue
+            self.returns.append(float(info["episode"]["r"]))
+            for key in ("explored_m2", "total_disagreement", "objects", "replans_failed"):
+                self.logger.record_mean(f"episode/{key}", float(info[key]))
+            running = float(np.mean(self.returns[-20:]))
+            rate = self.num_timesteps / max(time.monotonic() - self.started, 1e-9)
+            print(
+                f"decision {self.num_timesteps:>7}/{self.total}  episodes {len(self.returns):>5}  "
+                f"return {self.returns[-1]:9.3f}  running (last 20) {running:9.3f}  {rate:5.2f} decisions/s",
+                flush=True,
+            )
+        self.logger.record("time/sim_steps", self.sim_steps)
+        return True
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
+    # ---- setup -----------------------------------------------------------------------------------------
+    threads = args.torch_threads or len(os.sched_getaffinity(0))
+    torch.set_num_threads(threads)
+    torch.manual_seed(args.seed)
+    out = Path(args.out_dir or f"runs/{args.reward}-{args.seed}")
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    (out / "args.json").write_text(json.dumps(asdict(args), indent=2) + "\n")
+    venv = LookaroundVecEnv(
+        args.n_envs,
+        args.reward,
+        action="logit",
+        binary=Path(args.binary) if args.binary else None,
+        config=Path(args.config) if args.config else None,
+        episode_steps=args.episode_steps,
+    )
+    venv.seed(args.seed)
+    env = VecMonitor(venv)
+    print(
+        f"train: {args.reward}, seed {args.seed}, {args.total_decisions} decisions, "
+        f"{args.n_envs} simulators, "
+        f"K = {venv.envs[0].gym.k}, torch threads {threads}, writing {out}",
+        flush=True,
+    )
+
+    # ---- model -----------------------------------------------------------------------------------------
+    if args.resume:
+        model = PPO.load(args.resume, env=env, device="cpu")
+        print(f"train: resumed {args.resume} at decision {model.num_timesteps}", flush=True)
+    else:
+        model = PPO(
+            PaperPolicy,
+            env,
+            learning_rate=args.learning_rate,
+            n_steps=args.n_steps,
+            batch_size=args.batch_size,
+            n_epochs=args.n_epochs,
+            gamma=args.gamma,
+            gae_lambda=args.gae_lambda,
+            clip_range=args.clip_range,
+            ent_coef=args.ent_coef,
+            vf_coef=args.vf_coef,
+            max_grad_norm=args.max_grad_norm,
+            seed=args.seed,
+            device="cpu",
+            verbose=0,
+        )
+    # A resumed run logs beside the first (SB3's CSV writer starts its file anew).
+    log_dir = out / f"resume-{model.num_timesteps}" if args.resume else out
+    model.set_logger(configure(str(log_dir), ["csv"]))
+
+    # ---- train -----------------------------------------------------------------------------------------
+    callbacks = [
+        EpisodeStats(args.total_decisions),
+        CheckpointCallback(
+            max(args.checkpoint_every // args.n_envs, 1), str(out / "checkpoints"), name_prefix="ppo"
+        ),
+    ]
+    remaining = max(args.total_decisions - model.num_timesteps, 0)
+    try:
+        model.learn(remaining, callback=callbacks, reset_num_timesteps=not args.resume)
+    finally:
+        env.close()
+
+    # ---- save and export -------------------------------------------------------------------------------
+    model.save(out / "ppo_final.zip")
+    net = model.policy.net
+    torch.save(net.state_dict(), out / "policy.pt")
+    export(net, out / "policy.onnx")
+    print(f"train: done at decision {model.num_timesteps}; wrote {out / 'policy.onnx'}", flush=True)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

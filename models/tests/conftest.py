@@ -1,0 +1,41 @@
+"""Fixtures of the models/ tests: our binary (as tools/test.sh's cargo build leaves it) and a small camera.
+
+Everything runs the real binary and the real libraries; a missing one is a failure that says how to get it.
+"""
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _binary(name: str) -> Path:
+    return ROOT / "target" / "debug" / name
+
+
+@pytest.fixture(scope="session")
+def lookaround_bin() -> Path:
+    """The debug `lookaround` binary (or $LOOKAROUND_BIN)."""
+    path = Path(os.environ.get("LOOKAROUND_BIN", _binary("lookaround")))
+    if not path.exists():
+        pytest.fail(f"{path} missing: run `cargo build --workspace --all-targets` (tools/test.sh does)")
+    return path
+
+
+@pytest.fixture(scope="session")
+def evaluate_bin() -> Path:
+    """The policy crate's `evaluate` example: the daemon's tract runner on inputs from a file."""
+    path = ROOT / "target" / "debug" / "examples" / "evaluate"
+    if not path.exists():
+        pytest.fail(f"{path} missing: run `cargo build --workspace --all-targets` (tools/test.sh does)")
+    return path
+
+
+@pytest.fixture(scope="session")
+def small_config(tmp_path_factory) -> Path:
+    """A 160 x 120 camera (same field of view), so an episode in the debug build takes seconds."""
+    path = tmp_path_factory.mktemp("config") / "small.toml"
+    path.write_text("[sim.camera]\nwidth = 160\nheight = 120\n")
+    return path

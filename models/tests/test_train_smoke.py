@@ -1,0 +1,70 @@
+"""The real training script with a tiny budget: it trains, logs, checkpoints, exports an ONNX the daemon's
+runner loads, and resumes from its checkpoint."""
+
+import csv
+import subprocess
+import sys
+
+import onnx
+
+
+def _train(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "lookaround_models.train", *args],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    ).stdout
+
+
+def test_train_writes_checkpoint_csv_and_onnx_then_resumes(
+    tmp_path, lookaround_bin, small_config, evaluate_bin
+):
+    out = tmp_path / "run"
+    common = ["--reward", "coverage", "--binary", str(lookaround_bin), "--config", str(small_config)]
+    common += [
+        "--episode-steps",
+        "60",
+        "--n-envs",
+        "2",
+        "--n-steps",
+        "4",
+        "--batch-size",
+        "4",
+        "--torch-threads",
+        "1",
+    ]
+    log = _train(
+        *common, "--seed", "0", "--total-decisions", "16", "--checkpoint-every", "8", "--out-dir", str(out)
+    )
+    assert "done at decision 16" in log
+    assert "running (last 20)" in log  # at least one episode finished and was reported
+    for name in ("ppo_final.zip", "policy.pt", "policy.onnx", "args.json", "progress.csv"):
+        assert (out / name).stat().st_size > 0, name
+    checkpoints = sorted((out / "checkpoints").glob("ppo_*.zip"), key=lambda p: int(p.stem.split("_")[1]))
+    assert checkpoints, "no checkpoint written"
+    rows = list(csv.DictReader((out / "progress.csv").open()))
+    assert rows and {"time/total_timesteps", "train/value_loss", "train/approx_kl"} <= set(rows[-1])
+    assert int(rows[-1]["time/total_timesteps"]) == 16
+
+    model = onnx.load(str(out / "policy.onnx"))
+    onnx.checker.check_model(model)
+    assert [i.name for i in model.graph.input] == ["maps", "orientation_bin"]
+    # The daemon's runner loads it (interface checked at load) and returns a goal.
+    cases = out / "case.bin"
+    cases.write_bytes(b"\x00" * (8 + 4 * 2 * 128 * 128))
+    goal = subprocess.run(
+        [str(evaluate_bin), str(out / "policy.onnx"), "128", str(cases)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    u, v, _ = goal.stdout.split()
+    assert 0.0 <= float(u) <= 1.0 and 0.0 <= float(v) <= 1.0
+
+    log = _train(*common, "--resume", str(checkpoints[-1]), "--total-decisions", "24", "--out-dir", str(out))
+    assert "resumed" in log and "at decision 16" in log
+    assert "done at decision 24" in log
+    rows = list(csv.DictReader((out / "resume-16" / "progress.csv").open()))
+    assert int(rows[-1]["time/total_timesteps"]) == 24
