@@ -345,6 +345,11 @@ impl Daemon {
             for (name, value) in [
                 ("queue_keyframes", recorder.keyframes),
                 ("queue_keyframes_dropped_busy", recorder.dropped_busy),
+                ("queue_map_snapshots", recorder.snapshots),
+                (
+                    "queue_map_snapshots_dropped_busy",
+                    recorder.snapshots_dropped_busy,
+                ),
                 ("queue_messages_written", q.messages_written),
                 ("queue_bytes_written", q.bytes_written),
                 ("queue_files_rotated", q.files_rotated),
@@ -528,17 +533,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
     }
     eprintln!("run: stopping; {}", daemon.one_line());
-    if let Some(recorder) = &mut daemon.inputs.recorder {
-        let (q, last_error) = recorder.finish();
-        eprintln!(
-            "run: frame queue closed: {} keyframes, {} messages, {:.1} MB on disk{}",
-            recorder.keyframes,
-            q.messages_written,
-            q.queue_bytes as f64 / 1e6,
-            last_error
-                .map(|e| format!("; last error: {e}"))
-                .unwrap_or_default()
-        );
+    if let Some(line) = daemon.inputs.finish_recording() {
+        eprintln!("run: {line}");
     }
     Ok(())
 }

@@ -233,12 +233,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     let elapsed = started.elapsed().as_secs_f64();
     daemon.turn(Duration::ZERO)?;
-    let queue = daemon.inputs.recorder.as_mut().map(|r| {
-        let (q, last_error) = r.finish();
+    if let Some(line) = daemon.inputs.finish_recording() {
+        eprintln!("demo: {line}");
+    }
+    let queue = daemon.inputs.recorder.as_ref().map(|r| {
+        let (q, last_error) = r.stats();
         json!({
             "dir": args.out_dir.join("queue"),
             "keyframes": r.keyframes,
             "keyframes_dropped_busy": r.dropped_busy,
+            "map_snapshots": r.snapshots,
             "messages_written": q.messages_written,
             "bytes_on_disk": q.queue_bytes,
             "last_error": last_error,

@@ -8,6 +8,7 @@ mod gym;
 mod map;
 mod navigate;
 mod pipeline;
+mod queue;
 mod recorder;
 mod sim;
 mod spy;
@@ -37,6 +38,8 @@ enum Command {
     Map(map::Args),
     /// Decode live traffic or a log: a table of channels, or one JSON object per message.
     Spy(spy::Args),
+    /// The frame queue: list sessions, verify files, export a session as PNG and JSON lines.
+    Queue(queue::Args),
     /// The simulator, map and goal loop stepped one policy decision at a time over stdin/stdout (training).
     Gym(gym::Args),
 }
@@ -47,6 +50,7 @@ fn main() -> anyhow::Result<()> {
         Command::Run(args) => daemon::run(&args),
         Command::Types(args) => types::run(&args),
         Command::Spy(args) => spy::run(&args),
+        Command::Queue(args) => queue::run(&args),
         Command::Sim(args) => sim::run(&args),
         Command::Map(args) => map::run(&args),
         Command::Gym(args) => gym::run(&args),

@@ -37,6 +37,8 @@ pub struct Inputs {
     pub counters: InputCounters,
     /// The robot base at the last fused frame, odometry frame.
     pub last_pose: Option<nalgebra::Isometry3<f64>>,
+    /// Capture time of the last fused frame, ns: the map's time (map snapshots carry it).
+    pub last_fused_stamp_ns: Option<i64>,
     /// Where fused keyframes are kept for the nightly self-training (`lookaround run` with `[queue]`).
     pub recorder: Option<crate::recorder::Recorder>,
     clock: Instant,
@@ -72,6 +74,7 @@ impl Inputs {
             map,
             counters: InputCounters::default(),
             last_pose: None,
+            last_fused_stamp_ns: None,
             recorder: None,
             clock: Instant::now(),
             fuse_ns: Default::default(),
@@ -164,6 +167,7 @@ impl Inputs {
                 Ok(stats) => {
                     self.counters.frames_fused += 1;
                     self.last_pose = Some(synced.odom_from_base);
+                    self.last_fused_stamp_ns = Some(synced.frame.stamp_ns);
                     if let Some(recorder) = &mut self.recorder {
                         recorder.offer(&synced);
                     }
@@ -184,7 +188,43 @@ impl Inputs {
                 }
             }
         }
+        let map_ns = self.map_time_ns();
+        if let Some(recorder) = &mut self.recorder
+            && self.last_fused_stamp_ns.is_some()
+            && recorder.snapshot_due(map_ns)
+        {
+            let snapshot = crate::recorder::map_snapshot(&self.map, "periodic", map_ns);
+            recorder.offer_snapshot(snapshot, false);
+        }
         Ok(fused)
+    }
+
+    /// The map's time: the capture time of the last fused frame (so a replayed log's snapshots sit among its
+    /// frames), else now.
+    fn map_time_ns(&self) -> i64 {
+        self.last_fused_stamp_ns.unwrap_or_else(crate::daemon::wall_ns)
+    }
+
+    /// Ends the recording session, if there is one: a last map snapshot (when anything was recorded),
+    /// then what is pending written and the file closed. Returns the recorder's final word, for the log.
+    pub fn finish_recording(&mut self) -> Option<String> {
+        let map_ns = self.map_time_ns();
+        let recorder = self.recorder.as_mut()?;
+        if recorder.recorded_anything() {
+            let snapshot = crate::recorder::map_snapshot(&self.map, "session_end", map_ns);
+            recorder.offer_snapshot(snapshot, true);
+        }
+        let (q, last_error) = recorder.finish();
+        Some(format!(
+            "frame queue closed: {} keyframes, {} map snapshots, {} messages, {:.1} MB on disk{}",
+            recorder.keyframes,
+            recorder.snapshots,
+            q.messages_written,
+            q.queue_bytes as f64 / 1e6,
+            last_error
+                .map(|e| format!("; last error: {e}"))
+                .unwrap_or_default()
+        ))
     }
 }
 

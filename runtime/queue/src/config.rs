@@ -128,6 +128,15 @@ impl KeyframeConfig {
 }
 
 impl QueueConfig {
+    /// The largest record (a chunk, decompressed, included) a reader of these files buffers, bytes: twice
+    /// `file_max_bytes` (a chunk is at most `chunk_bytes` plus one message, and no message is larger than a
+    /// file), at least 256 MiB. Bounds what a damaged length field can make a reader allocate.
+    pub fn record_limit_bytes(&self) -> usize {
+        usize::try_from(self.file_max_bytes.saturating_mul(2))
+            .unwrap_or(usize::MAX)
+            .max(256 << 20)
+    }
+
     /// Checks every field; the error names the key (`queue.*`), its value and what is allowed.
     pub fn validate(&self) -> Result<(), QueueError> {
         check(

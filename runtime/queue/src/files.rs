@@ -23,7 +23,7 @@ pub(crate) fn stem(start_unix_ns: i64, seq: u32) -> String {
 }
 
 /// `YYYYMMDDTHHMMSSZ` of a Unix time in nanoseconds.
-fn utc_stamp(unix_ns: i64) -> String {
+pub fn utc_stamp(unix_ns: i64) -> String {
     let secs = unix_ns.div_euclid(1_000_000_000);
     let (days, secs_of_day) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
     let (year, month, day) = civil_from_days(days);

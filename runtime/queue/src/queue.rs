@@ -452,9 +452,7 @@ impl FrameQueue {
                 std::fs::rename(&orphan, &part).map_err(QueueError::io(&orphan))?;
             }
         }
-        let limit = usize::try_from(self.config.file_max_bytes.saturating_mul(2))
-            .unwrap_or(usize::MAX)
-            .max(256 << 20);
+        let limit = self.config.record_limit_bytes();
         for part in files::list(&dir, PART)? {
             let recovery = recover_part(
                 &part,

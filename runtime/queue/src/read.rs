@@ -3,8 +3,9 @@
 //!
 //! Files are read front to back with the `mcap` crate's streaming reader, so neither a summary nor the whole
 //! file in memory is needed, and a `*.mcap.part` a crash left behind reads as far as its last complete chunk.
-//! Every chunk's CRC is checked before its messages are handed out; no record larger than the file itself is
-//! buffered, so a damaged length field cannot make the reader allocate without bound.
+//! Every chunk's CRC is checked before its messages are handed out; no record larger than the caller's limit
+//! (`QueueConfig::record_limit_bytes`) is buffered, so a damaged length field cannot make the reader allocate
+//! without bound.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -49,18 +50,18 @@ pub enum End {
 }
 
 /// Reads every message of `path` in file order and hands it to `each`; stops at the first error `each`
-/// returns. Returns how far the file could be read: a cut-off or damaged record ends the reading without an
-/// error, since what came before it is good.
+/// returns. Returns how far the file could be read: a cut-off or damaged record (or one larger than
+/// `record_limit_bytes`) ends the reading without an error, since what came before it is good.
 pub fn read_messages<E>(
     path: &Path,
+    record_limit_bytes: usize,
     mut each: impl FnMut(MessageView<'_>) -> Result<(), E>,
 ) -> Result<Result<End, E>, QueueError> {
     let mut input = File::open(path).map_err(QueueError::io(path))?;
-    let file_bytes = input.metadata().map_err(QueueError::io(path))?.len();
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_prevalidate_chunk_crcs(true)
-            .with_record_length_limit(usize::try_from(file_bytes).unwrap_or(usize::MAX)),
+            .with_record_length_limit(record_limit_bytes),
     );
     // Schema id -> name; channel id -> (topic, schema name, fingerprint).
     let mut schemas: HashMap<u16, String> = HashMap::new();
@@ -173,8 +174,9 @@ impl FileInfo {
     }
 }
 
-/// Reads `path` through and summarises it (its state from its name).
-pub fn inspect(path: &Path) -> Result<FileInfo, QueueError> {
+/// Reads `path` through and summarises it (its state from its name); `record_limit_bytes` as for
+/// [`read_messages`].
+pub fn inspect(path: &Path, record_limit_bytes: usize) -> Result<FileInfo, QueueError> {
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
     let state = if name.ends_with(PART) {
         FileState::Part
@@ -186,7 +188,7 @@ pub fn inspect(path: &Path) -> Result<FileInfo, QueueError> {
     let bytes = std::fs::metadata(path).map_err(QueueError::io(path))?.len();
     let mut topics: BTreeMap<String, TopicCount> = BTreeMap::new();
     let mut range: Option<(u64, u64)> = None;
-    let end = read_messages::<std::convert::Infallible>(path, |m| {
+    let end = read_messages::<std::convert::Infallible>(path, record_limit_bytes, |m| {
         let entry = topics.entry(m.topic.to_string()).or_insert_with(|| TopicCount {
             type_name: m.type_name.to_string(),
             messages: 0,

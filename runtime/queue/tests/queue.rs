@@ -14,6 +14,8 @@ use proptest::test_runner::{Config, TestRunner};
 
 const T0_NS: u64 = 1_700_000_000_000_000_000;
 const SESSION_NS: i64 = 1_700_000_000_000_000_000;
+/// Largest record the tests' readers buffer.
+const LIMIT: usize = 64 << 20;
 
 /// Small files and chunks so a few hundred kilobytes exercise everything.
 fn small_config(dir: &Path) -> QueueConfig {
@@ -393,7 +395,7 @@ fn reading_back_lists_sessions_counts_topics_and_reads_a_cut_file_to_its_last_ch
     let first: Vec<_> = sessions[0]
         .files
         .iter()
-        .map(|p| lookaround_queue::inspect(p).unwrap())
+        .map(|p| lookaround_queue::inspect(p, LIMIT).unwrap())
         .collect();
     assert!(first.len() >= 2, "session one rotated: {first:?}");
     assert!(
@@ -410,7 +412,7 @@ fn reading_back_lists_sessions_counts_topics_and_reads_a_cut_file_to_its_last_ch
     assert_eq!(last.time_range_ns.unwrap().1, T0_NS + 500_000_000);
     // The message reads back with its declared fingerprint, and decodes.
     let mut seen = Vec::new();
-    let end = lookaround_queue::read_messages::<()>(&last.path, |m| {
+    let end = lookaround_queue::read_messages::<()>(&last.path, LIMIT, |m| {
         if m.topic == "LOOKAROUND_ODOM" {
             assert_eq!(m.fingerprint, Some(Odometry::FINGERPRINT));
             seen.push(Odometry::decode(m.data).unwrap());
@@ -423,11 +425,11 @@ fn reading_back_lists_sessions_counts_topics_and_reads_a_cut_file_to_its_last_ch
 
     // The killed session's .part reads as far as its flushed chunk, and says where it stopped.
     assert_eq!(sessions[1].files.len(), 1);
-    let part = lookaround_queue::inspect(&sessions[1].files[0]).unwrap();
+    let part = lookaround_queue::inspect(&sessions[1].files[0], LIMIT).unwrap();
     assert_eq!(part.state, lookaround_queue::FileState::Part);
     assert_eq!(part.count("NOISE"), 10);
     assert!(part.stopped.is_some(), "{part:?}");
     // A reader callback's error stops the reading and comes back.
-    let stopped = lookaround_queue::read_messages(&first[0].path, |_| Err("enough")).unwrap();
+    let stopped = lookaround_queue::read_messages(&first[0].path, LIMIT, |_| Err("enough")).unwrap();
     assert_eq!(stopped, Err("enough"));
 }
