@@ -164,6 +164,10 @@ impl std::fmt::Debug for GoalSource {
 pub struct DaemonCounters {
     /// Messages our own output ports could not send (too large, carrier error).
     pub send_errors: u64,
+    /// Configuration reloads (SIGHUP) that parsed and were applied, in part or whole.
+    pub reloads: u64,
+    /// Reloads refused whole because the file did not read or parse.
+    pub reloads_failed: u64,
     pub last_send_error: Option<String>,
 }
 
@@ -323,6 +327,8 @@ impl Daemon {
             ("goals_reached".into(), self.nav.counters.goals_reached),
             ("paths_blocked".into(), self.nav.counters.paths_blocked),
             ("send_errors".into(), self.counters.send_errors),
+            ("config_reloads".into(), self.counters.reloads),
+            ("config_reloads_failed".into(), self.counters.reloads_failed),
             ("objects".into(), map.objects as u64),
             ("blocks_evicted".into(), map.evicted_blocks),
         ];
@@ -483,6 +489,18 @@ pub struct Args {
     pub log_period_s: f64,
 }
 
+/// The configuration file as a TOML table (empty without a file), to compare on reload.
+fn read_table(path: Option<&std::path::Path>) -> anyhow::Result<toml::Table> {
+    use anyhow::Context as _;
+    let Some(path) = path else {
+        return Ok(toml::Table::new());
+    };
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read config {}", path.display()))?;
+    text.parse()
+        .with_context(|| format!("bad config {}", path.display()))
+}
+
 /// `lookaround run`: the daemon until stopped.
 pub fn run(args: &Args) -> anyhow::Result<()> {
     use anyhow::Context as _;
@@ -506,6 +524,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(signal, Arc::clone(&stop)).context("cannot install signal handlers")?;
     }
+    let hangup = Arc::new(AtomicBool::new(false));
+    signal_hook::flag::register(signal_hook::consts::SIGHUP, Arc::clone(&hangup))
+        .context("cannot install the SIGHUP handler")?;
+    // The running file's keys, to tell a reload what changed (the command line's overrides stay).
+    let mut running = read_table(args.config.as_deref())?;
+    let mut notifier = crate::service::Notifier::from_env();
     eprintln!(
         "run: policy {}, map budget {:.0} MiB, LCM {}",
         config.daemon.policy.name(),
@@ -522,16 +546,41 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .map(|s| started + Duration::from_secs_f64(s.max(0.0)));
     let log_period = (args.log_period_s > 0.0).then(|| Duration::from_secs_f64(args.log_period_s));
     let mut next_log = started + log_period.unwrap_or_default();
+    if let Some(watchdog) = notifier.watchdog() {
+        eprintln!("run: systemd watchdog every {:.1} s", watchdog.as_secs_f64());
+    }
+    notifier.ready(&daemon.one_line());
     while !stop.load(Ordering::Relaxed)
         && !daemon.inputs.finished()
         && deadline.is_none_or(|d| Instant::now() < d)
     {
         daemon.turn(Duration::from_millis(10))?;
+        notifier.turned(|| daemon.one_line());
+        if hangup.swap(false, Ordering::Relaxed) {
+            notifier.reloading();
+            match args.config.as_deref() {
+                None => eprintln!("run: SIGHUP: no --config file to reload; nothing changed"),
+                Some(path) => match Config::load(path).and_then(|new| Ok((new, read_table(Some(path))?))) {
+                    Ok((new, table)) => {
+                        let changed = crate::service::changed_keys(&running, &table);
+                        let report = daemon.reload(&new, &changed);
+                        eprintln!("run: reloaded {}: {}", path.display(), report.line());
+                        running = table;
+                    }
+                    Err(e) => {
+                        daemon.counters.reloads_failed += 1;
+                        eprintln!("run: SIGHUP: {e:#}; keeping the running configuration");
+                    }
+                },
+            }
+            notifier.ready(&daemon.one_line());
+        }
         if let Some(period) = log_period.filter(|_| Instant::now() >= next_log) {
             next_log += period;
             eprintln!("run: {}", daemon.one_line());
         }
     }
+    notifier.stopping();
     eprintln!("run: stopping; {}", daemon.one_line());
     if let Some(line) = daemon.inputs.finish_recording() {
         eprintln!("run: {line}");
@@ -540,6 +589,39 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 }
 
 impl Daemon {
+    /// Applies what a SIGHUP may change (see `service`): `[daemon]` but the policy kind and model, and
+    /// `[queue.keyframe]`. `new` has been parsed and validated; `changed` are the keys that differ from the
+    /// running file.
+    pub fn reload(&mut self, new: &Config, changed: &[String]) -> crate::service::ReloadReport {
+        let mut report = crate::service::ReloadReport::default();
+        for key in changed {
+            if crate::service::reloadable(key) {
+                report.applied.push(key.clone());
+            } else {
+                report.refused.push(key.clone());
+            }
+        }
+        if report.applied.iter().any(|k| k.starts_with("daemon")) {
+            let mut d = new.daemon.clone();
+            d.policy = self.config.policy;
+            d.model_path.clone_from(&self.config.model_path);
+            match &mut self.source {
+                GoalSource::Frontier(frontier) => frontier.clone_from(&d.frontier),
+                GoalSource::Random(random) => **random = RandomGoals::new(d.random.clone()),
+                GoalSource::Onnx(_) => {}
+            }
+            self.nav.set_config(&d);
+            self.config = d;
+        }
+        if report.applied.iter().any(|k| k.starts_with("queue.keyframe"))
+            && let (Some(recorder), Some(queue)) = (&mut self.inputs.recorder, &new.queue)
+        {
+            recorder.set_keyframe(&queue.keyframe);
+        }
+        self.counters.reloads += 1;
+        report
+    }
+
     /// Health in one line, for logs.
     pub fn one_line(&self) -> String {
         let s = self.status();

@@ -10,6 +10,7 @@ mod navigate;
 mod pipeline;
 mod queue;
 mod recorder;
+mod service;
 mod sim;
 mod spy;
 mod types;

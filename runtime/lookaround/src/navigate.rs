@@ -85,6 +85,12 @@ impl Navigator {
         }
     }
 
+    /// Takes a reloaded configuration: later steps, replans and plans use it; the goal in hand, the
+    /// trajectory and the assumed-free cells are kept.
+    pub fn set_config(&mut self, config: &DaemonConfig) {
+        self.config = config.clone();
+    }
+
     /// The robot's pose in the map frame, once a frame was fused.
     pub fn pose(&self) -> Option<Pose2> {
         self.last_pose

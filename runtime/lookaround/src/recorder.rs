@@ -227,6 +227,11 @@ impl Recorder {
         self.keyframes > 0
     }
 
+    /// Takes reloaded keyframe thresholds (the next frame is compared with the last keyframe afresh).
+    pub fn set_keyframe(&mut self, config: &lookaround_queue::KeyframeConfig) {
+        self.keyframer = Keyframer::new(config);
+    }
+
     /// The writer's counters and its last error.
     pub fn stats(&self) -> (QueueStats, Option<String>) {
         let s = self.shared.lock().unwrap_or_else(PoisonError::into_inner);
