@@ -26,6 +26,8 @@ command -v javac >/dev/null || need_pkgs+=(default-jdk-headless)
 command -v ip >/dev/null || need_pkgs+=(iproute2)
 command -v sysctl >/dev/null || need_pkgs+=(procps)
 command -v Xvfb >/dev/null || need_pkgs+=(xvfb)
+# systemd-analyze: the unit tests verify config/systemd/ and rate its sandbox (no running systemd needed).
+command -v systemd-analyze >/dev/null || need_pkgs+=(systemd)
 # python3 and its venv module (Debian splits ensurepip into python3-venv).
 command -v python3 >/dev/null || need_pkgs+=(python3)
 python3 -c 'import ensurepip, venv' 2>/dev/null || need_pkgs+=(python3-venv)

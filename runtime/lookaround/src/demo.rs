@@ -244,6 +244,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             "keyframes_dropped_busy": r.dropped_busy,
             "map_snapshots": r.snapshots,
             "messages_written": q.messages_written,
+            "message_bytes": q.message_bytes,
+            "bytes_written": q.bytes_written,
             "bytes_on_disk": q.queue_bytes,
             "last_error": last_error,
         })
