@@ -132,6 +132,14 @@ def test_recorded_session_lists_verifies_and_exports(lookaround_bin, lcm_py_type
     assert verify.returncode == 0, verify.stdout + verify.stderr
     assert f"verified {len(session['files'])} file(s)" in verify.stdout
 
+    # A damaged file fails verification and is named.
+    damaged = tmp_path / "damaged.mcap"
+    data = bytearray(open(session["files"][0]["path"], "rb").read())
+    data[len(data) // 2] ^= 0xFF
+    damaged.write_bytes(data)
+    bad = _queue(lookaround_bin, "verify", "--dir", queue_dir, damaged)
+    assert bad.returncode == 1 and f"BAD       {damaged}" in bad.stdout, bad.stdout + bad.stderr
+
     # Every message decodes with lcm-gen's types; the last snapshot is the session-end one and holds the map.
     messages = [m for f in session["files"] for m in _read(f["path"], t)]
     frames = [m for topic, m in messages if topic == "LOOKAROUND_RGBD"]

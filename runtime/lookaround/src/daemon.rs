@@ -168,6 +168,8 @@ pub struct DaemonCounters {
     pub reloads: u64,
     /// Reloads refused whole because the file did not read or parse.
     pub reloads_failed: u64,
+    /// Notifications to the service manager that could not be sent (its queue full, no socket).
+    pub notify_errors: u64,
     pub last_send_error: Option<String>,
 }
 
@@ -329,6 +331,7 @@ impl Daemon {
             ("send_errors".into(), self.counters.send_errors),
             ("config_reloads".into(), self.counters.reloads),
             ("config_reloads_failed".into(), self.counters.reloads_failed),
+            ("notify_errors".into(), self.counters.notify_errors),
             ("objects".into(), map.objects as u64),
             ("blocks_evicted".into(), map.evicted_blocks),
         ];
@@ -556,6 +559,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     {
         daemon.turn(Duration::from_millis(10))?;
         notifier.turned(|| daemon.one_line());
+        daemon.counters.notify_errors = notifier.errors;
         if hangup.swap(false, Ordering::Relaxed) {
             notifier.reloading();
             match args.config.as_deref() {
