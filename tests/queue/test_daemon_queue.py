@@ -248,3 +248,78 @@ def test_sigkill_mid_recording_loses_at_most_the_open_chunk(
     assert frames[-1].stamp_ns >= newest_on_disk_ns
     assert [f.sequence for f in frames] == list(range(frames[0].sequence, frames[0].sequence + len(frames)))
     assert _queue(lookaround_bin, "verify", "--dir", queue_dir).returncode == 0
+
+
+def test_replay_publishes_a_recorded_session_as_it_was_recorded(
+    lookaround_bin, lcm_py_types, sim_log, udpm_url, tmp_path
+):
+    import lcm
+
+    queue_dir = tmp_path / "queue"
+    config = _config(tmp_path, queue_dir, budget_bytes=64 * MIB)
+    _record(lookaround_bin, config, _replay(sim_log, 0))
+    [session] = _listing(lookaround_bin, queue_dir)
+    got = {}
+    lc = lcm.LCM(udpm_url)
+    lc.subscribe(
+        "LOOKAROUND_.*", lambda channel, data: got.setdefault(channel, []).append(data)
+    ).set_queue_capacity(1000)
+    # 75 s of log time at 25x: about 3 s.
+    replay = subprocess.Popen(
+        [
+            str(lookaround_bin),
+            "replay",
+            queue_dir,
+            "--url",
+            udpm_url,
+            "--speed",
+            "25",
+            "--channels",
+            "LOOKAROUND_(RGBD|ODOM|DETECTIONS)",
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    started = time.monotonic()
+    while replay.poll() is None and time.monotonic() - started < 60:
+        lc.handle_timeout(100)
+    elapsed = time.monotonic() - started
+    for _ in range(5):
+        lc.handle_timeout(100)
+    _, err = replay.communicate(timeout=30)
+    assert replay.returncode == 0, err
+    frames = [lcm_py_types.rgbd_frame_t.decode(d) for d in got.get("LOOKAROUND_RGBD", [])]
+    assert len(frames) == session["keyframes"], err
+    assert len(got["LOOKAROUND_ODOM"]) == session["keyframes"]
+    assert "LOOKAROUND_MAP" not in got, "--channels leaves the snapshots out"
+    assert [f.sequence for f in frames] == sorted(f.sequence for f in frames)
+    span_s = (frames[-1].stamp_ns - frames[0].stamp_ns) / 1e9
+    assert elapsed >= span_s / 25 * 0.9, f"paced by log time: {elapsed:.2f} s for {span_s:.1f} s at 25x"
+
+    # An LCM event log replays the same way (LCM's subscriber queue holds 30 messages by default: widen it).
+    odom = []
+    lc.subscribe("LOOKAROUND_ODOM", lambda _c, data: odom.append(data)).set_queue_capacity(1000)
+    got.clear()
+    replay = subprocess.Popen(
+        [
+            str(lookaround_bin),
+            "replay",
+            sim_log,
+            "--url",
+            udpm_url,
+            "--speed",
+            "0",
+            "--channels",
+            "LOOKAROUND_ODOM",
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    started = time.monotonic()
+    while replay.poll() is None and time.monotonic() - started < 60:
+        lc.handle_timeout(50)
+    for _ in range(5):
+        lc.handle_timeout(50)
+    _, err = replay.communicate(timeout=30)
+    assert replay.returncode == 0, err
+    assert len(odom) == STEPS and set(got) == {"LOOKAROUND_ODOM"}, err

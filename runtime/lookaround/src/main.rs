@@ -10,6 +10,7 @@ mod navigate;
 mod pipeline;
 mod queue;
 mod recorder;
+mod replay;
 mod service;
 mod sim;
 mod spy;
@@ -41,6 +42,8 @@ enum Command {
     Spy(spy::Args),
     /// The frame queue: list sessions, verify files, export a session as PNG and JSON lines.
     Queue(queue::Args),
+    /// Publish a frame-queue session or an LCM log on live channels, paced as recorded.
+    Replay(replay::Args),
     /// The simulator, map and goal loop stepped one policy decision at a time over stdin/stdout (training).
     Gym(gym::Args),
 }
@@ -52,6 +55,7 @@ fn main() -> anyhow::Result<()> {
         Command::Types(args) => types::run(&args),
         Command::Spy(args) => spy::run(&args),
         Command::Queue(args) => queue::run(&args),
+        Command::Replay(args) => replay::run(&args),
         Command::Sim(args) => sim::run(&args),
         Command::Map(args) => map::run(&args),
         Command::Gym(args) => gym::run(&args),
