@@ -49,13 +49,12 @@ pub enum End {
     },
 }
 
-/// Reads every message of `path` in file order and hands it to `each`; stops at the first error `each`
-/// returns. Returns how far the file could be read: a cut-off or damaged record (or one larger than
-/// `record_limit_bytes`) ends the reading without an error, since what came before it is good.
-pub fn read_messages<E>(
+/// Hands every record of `path` (schemas, channels, messages, ...) to `each` in file order, as
+/// [`read_messages`] does for messages; shared with the recovery of unfinished files.
+pub(crate) fn read_records<E>(
     path: &Path,
     record_limit_bytes: usize,
-    mut each: impl FnMut(MessageView<'_>) -> Result<(), E>,
+    mut each: impl FnMut(Record<'_>) -> Result<(), E>,
 ) -> Result<Result<End, E>, QueueError> {
     let mut input = File::open(path).map_err(QueueError::io(path))?;
     let mut reader = LinearReader::new_with_options(
@@ -63,9 +62,6 @@ pub fn read_messages<E>(
             .with_prevalidate_chunk_crcs(true)
             .with_record_length_limit(record_limit_bytes),
     );
-    // Schema id -> name; channel id -> (topic, schema name, fingerprint).
-    let mut schemas: HashMap<u16, String> = HashMap::new();
-    let mut channels: HashMap<u16, (String, String, Option<u64>)> = HashMap::new();
     while let Some(event) = reader.next_event() {
         let (opcode, data) = match event {
             Err(e) => {
@@ -81,14 +77,39 @@ pub fn read_messages<E>(
             }
             Ok(LinearReadEvent::Record { opcode, data }) => (opcode, data),
         };
-        let record = match mcap::parse_record(opcode, data) {
-            Ok(record) => record,
+        match mcap::parse_record(opcode, data) {
+            Ok(record) => {
+                if let Err(e) = each(record) {
+                    return Ok(Err(e));
+                }
+            }
             Err(e) => {
                 return Ok(Ok(End::Stopped {
                     reason: e.to_string(),
                 }));
             }
-        };
+        }
+    }
+    Ok(Ok(End::Complete))
+}
+
+/// Reads every message of `path` in file order and hands it to `each`; stops at the first error `each`
+/// returns. Returns how far the file could be read: a cut-off or damaged record (or one larger than
+/// `record_limit_bytes`) ends the reading without an error, since what came before it is good.
+pub fn read_messages<E>(
+    path: &Path,
+    record_limit_bytes: usize,
+    mut each: impl FnMut(MessageView<'_>) -> Result<(), E>,
+) -> Result<Result<End, E>, QueueError> {
+    /// Why the record walk stopped early: the caller's error, or a message on no declared channel.
+    enum Stop<E> {
+        Caller(E),
+        Undeclared(u16),
+    }
+    // Schema id -> name; channel id -> (topic, schema name, fingerprint).
+    let mut schemas: HashMap<u16, String> = HashMap::new();
+    let mut channels: HashMap<u16, (String, String, Option<u64>)> = HashMap::new();
+    let walked = read_records(path, record_limit_bytes, |record| {
         match record {
             Record::Schema { header, .. } => {
                 schemas.insert(header.id, header.name);
@@ -103,9 +124,7 @@ pub fn read_messages<E>(
             }
             Record::Message { header, data } => {
                 let Some((topic, type_name, fingerprint)) = channels.get(&header.channel_id) else {
-                    return Ok(Ok(End::Stopped {
-                        reason: format!("message on undeclared channel {}", header.channel_id),
-                    }));
+                    return Err(Stop::Undeclared(header.channel_id));
                 };
                 let view = MessageView {
                     topic,
@@ -114,14 +133,19 @@ pub fn read_messages<E>(
                     log_time_ns: header.log_time,
                     data: &data,
                 };
-                if let Err(e) = each(view) {
-                    return Ok(Err(e));
-                }
+                each(view).map_err(Stop::Caller)?;
             }
             _ => {}
         }
-    }
-    Ok(Ok(End::Complete))
+        Ok(())
+    })?;
+    Ok(match walked {
+        Ok(end) => Ok(end),
+        Err(Stop::Caller(e)) => Err(e),
+        Err(Stop::Undeclared(id)) => Ok(End::Stopped {
+            reason: format!("message on undeclared channel {id}"),
+        }),
+    })
 }
 
 /// The state a file's name says it is in.

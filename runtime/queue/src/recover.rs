@@ -8,17 +8,14 @@
 
 use std::collections::HashMap;
 use std::fs::File;
-use std::io::{BufWriter, Read, Write};
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use mcap::records::{MessageHeader, Record};
-use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
 use crate::error::QueueError;
 use crate::files::{self, COMPLETE, CORRUPT, PART, RECOVER};
-
-/// Largest read handed to the reader at once, bytes.
-const READ_BYTES: usize = 1 << 20;
+use crate::read;
 
 /// What became of one unfinished file.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -83,29 +80,10 @@ fn copy_readable(
     record_limit_bytes: usize,
     out_path: &Path,
 ) -> Result<u64, QueueError> {
-    let mut input = File::open(part).map_err(QueueError::io(part))?;
-    let mut reader = LinearReader::new_with_options(
-        LinearReaderOptions::default()
-            .with_prevalidate_chunk_crcs(true)
-            .with_record_length_limit(record_limit_bytes),
-    );
     let mut schemas: HashMap<u16, u16> = HashMap::new();
     let mut channels: HashMap<u16, u16> = HashMap::new();
     let mut messages = 0u64;
-    while let Some(event) = reader.next_event() {
-        let (opcode, data) = match event {
-            Err(_) => break,
-            Ok(LinearReadEvent::ReadRequest(need)) => {
-                let buf = reader.insert(need.clamp(1, READ_BYTES));
-                let read = input.read(buf).map_err(QueueError::io(part))?;
-                reader.notify_read(read);
-                continue;
-            }
-            Ok(LinearReadEvent::Record { opcode, data }) => (opcode, data),
-        };
-        let Ok(record) = mcap::parse_record(opcode, data) else {
-            break;
-        };
+    let copied = read::read_records(part, record_limit_bytes, |record| {
         match record {
             Record::Schema { header, data } => {
                 let id = writer
@@ -126,17 +104,19 @@ fn copy_readable(
                 channels.insert(channel.id, id);
             }
             Record::Message { header, data } => {
-                let Some(&channel_id) = channels.get(&header.channel_id) else {
-                    continue;
-                };
-                let header = MessageHeader { channel_id, ..header };
-                writer
-                    .write_to_known_channel(&header, &data)
-                    .map_err(QueueError::mcap(out_path))?;
-                messages += 1;
+                if let Some(&channel_id) = channels.get(&header.channel_id) {
+                    let header = MessageHeader { channel_id, ..header };
+                    writer
+                        .write_to_known_channel(&header, &data)
+                        .map_err(QueueError::mcap(out_path))?;
+                    messages += 1;
+                }
             }
             _ => {}
         }
-    }
+        Ok(())
+    })?;
+    // How far the part could be read is the crash's business; an error writing the copy is ours.
+    copied?;
     Ok(messages)
 }
