@@ -69,16 +69,30 @@ class GymError(RuntimeError):
 
 
 class GymProcess:
-    """One ``lookaround gym`` child and its framing."""
+    """One ``lookaround gym`` child and its framing.
+
+    ``policy`` (``random``, ``frontier`` or ``onnx`` with ``model_path``) gives the child a goal source of the
+    daemon's own for ``send_own_step`` (evaluation).
+    """
 
     def __init__(
-        self, reward: str, binary: Path | None = None, config: Path | None = None, episode_steps: int = 300
+        self,
+        reward: str,
+        binary: Path | None = None,
+        config: Path | None = None,
+        episode_steps: int = 300,
+        policy: str | None = None,
+        model_path: Path | None = None,
     ):
         if reward not in REWARDS:
             raise ValueError(f"unknown reward {reward!r}: expected one of {', '.join(REWARDS)}")
         cmd = [str(binary or find_binary()), "gym", "--reward", reward, "--episode-steps", str(episode_steps)]
         if config is not None:
             cmd += ["--config", str(config)]
+        if policy is not None:
+            cmd += ["--policy", policy]
+        if model_path is not None:
+            cmd += ["--model-path", str(model_path)]
         self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE)
         hello = self._read_frame()
         if hello[:8] != MAGIC:
@@ -104,11 +118,19 @@ class GymProcess:
         self.proc.stdin.write(struct.pack("<I", len(payload)) + payload)
         self.proc.stdin.flush()
 
-    def send_reset(self, scene_seed: int) -> None:
-        self.send(b"R" + struct.pack("<Q", scene_seed))
+    def send_reset(self, scene_seed: int, episode_seed: int | None = None) -> None:
+        """A new episode in scene ``scene_seed``; ``episode_seed`` seeds the detector and random goals."""
+        seeds = struct.pack("<Q", scene_seed)
+        if episode_seed is not None:
+            seeds += struct.pack("<Q", episode_seed)
+        self.send(b"R" + seeds)
 
     def send_step(self, u: float, v: float) -> None:
         self.send(b"S" + struct.pack("<ff", u, v))
+
+    def send_own_step(self) -> None:
+        """A decision by the child's own ``policy``."""
+        self.send(b"A")
 
     def recv(self) -> tuple[dict[str, np.ndarray], float, bool, dict[str, Any]]:
         """The reply to the last request: observation, reward, done, info; ``GymError`` for an ``E`` reply."""

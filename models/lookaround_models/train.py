@@ -18,6 +18,7 @@ Everything a run writes goes under ``--out-dir``:
 
 import argparse
 import ast
+import csv
 import inspect
 import itertools
 import json
@@ -32,7 +33,7 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.logger import configure
-from stable_baselines3.common.vec_env import VecMonitor
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from lookaround_models.export_policy import export
 from lookaround_models.gym_env import REWARDS, LookaroundVecEnv
@@ -49,7 +50,10 @@ class Args:
     seed: int = 0
     """Seed of torch, of the scene draw and of PPO's sampling."""
     total_decisions: int = 6250
-    """PPO steps (policy decisions) to train for; 6250 decisions of 40 steps are 250,000 simulator steps."""
+    """PPO steps (policy decisions) to train for (a decision is up to 40 simulator steps, ~28 on average)."""
+    total_sim_steps: int = 0
+    """If above 0, stop once this many simulator steps were taken instead (the paper's budget: 250000);
+    ``--total-decisions`` is then only an upper bound."""
     n_envs: int = 2
     """Simulator children stepped in parallel (one core each)."""
     n_steps: int = 16
@@ -72,6 +76,11 @@ class Args:
     """Entropy coefficient (paper: 0.001)."""
     max_grad_norm: float = 0.5
     """Gradient-norm clip (paper: 0.5)."""
+    normalize_reward: bool = True
+    """Divide rewards by a running standard deviation of the discounted return (SB3 ``VecNormalize``, not
+    the observations). Without it the critic's targets (~reward / (1 - gamma), hundreds) grow the trunk the
+    actor shares, and the actor's mean runs into a corner of the window (measured: logits (-3, -7) after
+    3,000 decisions of coverage). The statistics start afresh on ``--resume``."""
     episode_steps: int = 300
     """Simulator steps per episode (paper: 300)."""
     config: str = ""
@@ -86,6 +95,14 @@ class Args:
     """A checkpoint zip to continue from (its step count and optimiser state carry on)."""
     torch_threads: int = 0
     """Torch's intra-op threads; 0: the cores this process may run on (rollouts and updates alternate)."""
+
+
+def _bool(text: str) -> bool:
+    if text.lower() in ("1", "true", "yes", "on"):
+        return True
+    if text.lower() in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"{text!r}: expected true or false")
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
@@ -105,7 +122,7 @@ def parse_args(argv: list[str] | None = None) -> Args:
         default = getattr(defaults, f.name)
         parser.add_argument(
             "--" + f.name.replace("_", "-"),
-            type=type(default),
+            type=_bool if isinstance(default, bool) else type(default),
             default=default,
             help=f"{docs.get(f.name, '')} ({default!r})",
         )
@@ -118,11 +135,12 @@ def parse_args(argv: list[str] | None = None) -> Args:
 class EpisodeStats(BaseCallback):
     """Logs what each finished episode did in the map, and prints a progress line with the running return."""
 
-    def __init__(self, total: int):
+    def __init__(self, total: int, total_sim_steps: int = 0, sim_steps: int = 0):
         super().__init__()
         self.total = total
+        self.total_sim_steps = total_sim_steps
         self.returns: list[float] = []
-        self.sim_steps = 0
+        self.sim_steps = sim_steps
         self.started = time.monotonic()
 
     def _on_step(self) -> bool:
@@ -141,7 +159,20 @@ class EpisodeStats(BaseCallback):
                 flush=True,
             )
         self.logger.record("time/sim_steps", self.sim_steps)
-        return True
+        return not (self.total_sim_steps and self.sim_steps >= self.total_sim_steps)
+
+
+def logged_sim_steps(out: Path, decision: int) -> int:
+    """Simulator steps the run had taken by ``decision``, from its progress CSVs (for ``--resume``)."""
+    best = (-1, 0)
+    for path in [out / "progress.csv", *out.glob("resume-*/progress.csv")]:
+        if not path.exists():
+            continue
+        for row in csv.DictReader(path.open()):
+            done, steps = row.get("time/total_timesteps"), row.get("time/sim_steps")
+            if done and steps and best[0] < int(done) <= decision:
+                best = (int(done), int(float(steps)))
+    return best[1]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -162,7 +193,10 @@ def main(argv: list[str] | None = None) -> None:
         episode_steps=args.episode_steps,
     )
     venv.seed(args.seed)
+    # The monitor sees the true rewards (episode returns, the CSV); PPO sees the normalised ones.
     env = VecMonitor(venv)
+    if args.normalize_reward:
+        env = VecNormalize(env, norm_obs=False, norm_reward=True, gamma=args.gamma)
     print(
         f"train: {args.reward}, seed {args.seed}, {args.total_decisions} decisions, "
         f"{args.n_envs} simulators, "
@@ -197,8 +231,10 @@ def main(argv: list[str] | None = None) -> None:
     model.set_logger(configure(str(log_dir), ["csv"]))
 
     # ---- train -----------------------------------------------------------------------------------------
+    started = time.monotonic()
+    sim_steps = logged_sim_steps(out, model.num_timesteps) if args.resume else 0
     callbacks = [
-        EpisodeStats(args.total_decisions),
+        EpisodeStats(args.total_decisions, args.total_sim_steps, sim_steps),
         CheckpointCallback(
             max(args.checkpoint_every // args.n_envs, 1), str(out / "checkpoints"), name_prefix="ppo"
         ),
@@ -214,7 +250,11 @@ def main(argv: list[str] | None = None) -> None:
     net = model.policy.net
     torch.save(net.state_dict(), out / "policy.pt")
     export(net, out / "policy.onnx")
-    print(f"train: done at decision {model.num_timesteps}; wrote {out / 'policy.onnx'}", flush=True)
+    print(
+        f"train: done at decision {model.num_timesteps}, {callbacks[0].sim_steps} simulator steps, "
+        f"{time.monotonic() - started:.0f} s; wrote {out / 'policy.onnx'}",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":
