@@ -1,6 +1,6 @@
 """Compares every exploration policy on the held-out test scenes: one table, one trajectory picture.
 
-    lookaround-eval-policies                                   # models/eval/policies.md and trajectories.png
+    lookaround-eval-policies          # 10 test scenes x 5 seeds: models/eval/policies.md, trajectories.png
     python -m lookaround_models.eval_policies --scenes 1 --seeds 1 --steps 40 --out-dir /tmp/eval
 
 Every policy drives the same ``lookaround gym`` episodes (test split, scenes ``1_100_000 + i``, each with
@@ -55,6 +55,7 @@ class Policy:
 POLICIES = (
     Policy("random", "Random goals", "lookaround-entropy", "random"),
     Policy("frontier", "Frontier exploration", "lookaround-entropy", "frontier"),
+    Policy("untrained", "the network before training, seed 0", "lookaround-entropy", "onnx"),
     Policy("coverage", "Coverage (NeuralSLAM global policy)", "coverage", "onnx"),
     Policy("curiosity", "Semantic Curiosity", "curiosity", "onnx"),
     Policy("seal", "SEAL", "seal", "onnx"),
@@ -84,7 +85,7 @@ class Args:
 
     scenes: int = 10
     """Test scenes: the first N of the test split (seeds 1_100_000 + i)."""
-    seeds: int = 3
+    seeds: int = 5
     """Episode seeds per scene (0..N: the synthetic detector's errors and the random goals)."""
     steps: int = 300
     """Simulator steps per episode, the same for every policy (paper: 300)."""
@@ -209,6 +210,7 @@ def write_table(results: dict[str, dict], args: Args, argv: list[str], seconds: 
         f"Test scenes {TEST_FIRST_SEED}..{TEST_FIRST_SEED + args.scenes - 1} "
         f"x episode seeds 0..{args.seeds - 1} = {args.scenes * args.seeds} episodes per policy, "
         f"{args.steps} simulator steps each, simulator config `{Path(args.config).name}`. "
+        "Learned policies: `models/policies/<policy>.onnx` (how each was trained: `models/README.md`). "
         "Mean ± standard deviation over the episodes. What each column is: "
         "`python -m lookaround_models.eval_policies --help`.",
         "",

@@ -22,10 +22,10 @@ def test_eval_writes_a_row_and_a_panel_for_every_policy(tmp_path, lookaround_bin
         if p.source == "onnx" and p.name != "seal":
             shutil.copy(UNTRAINED, policies / f"{p.name}.onnx")
     out = tmp_path / "eval"
+    budget = ["--scenes", "1", "--seeds", "1", "--steps", "30", "--out-dir", str(out)]
     common = ["--binary", str(lookaround_bin), "--config", str(small_config), "--policies-dir", str(policies)]
     log = subprocess.run(
-        [sys.executable, "-m", "lookaround_models.eval_policies", *common]
-        + ["--scenes", "1", "--seeds", "1", "--steps", "30", "--out-dir", str(out)],
+        [sys.executable, "-m", "lookaround_models.eval_policies", *common, *budget],
         check=True,
         capture_output=True,
         text=True,
@@ -54,9 +54,9 @@ def test_eval_writes_a_row_and_a_panel_for_every_policy(tmp_path, lookaround_bin
     spec = tmp_path / "one.json"
     spec.write_text('{"scene_seed": 1100000, "panels": [{"label": "x", "path_xy_m": []}]}')
     one_png = tmp_path / "one.png"
+    draw = ["--draw-trajectories", str(spec), "--out", str(one_png)]
     subprocess.run(
-        [str(lookaround_bin), "gym", "--config", str(small_config)]
-        + ["--draw-trajectories", str(spec), "--out", str(one_png)],
+        [str(lookaround_bin), "gym", "--config", str(small_config), *draw],
         check=True,
     )
     one = Image.open(one_png)
