@@ -56,14 +56,14 @@ POLICIES = (
     Policy("random", "Random goals", "lookaround-entropy", "random"),
     Policy("frontier", "Frontier exploration", "lookaround-entropy", "frontier"),
     Policy("untrained", "the network before training, seed 0", "lookaround-entropy", "onnx"),
-    Policy("coverage", "Coverage (NeuralSLAM global policy)", "coverage", "onnx"),
+    Policy("coverage", "Coverage, NeuralSLAM's global policy", "coverage", "onnx"),
     Policy("curiosity", "Semantic Curiosity", "curiosity", "onnx"),
     Policy("seal", "SEAL", "seal", "onnx"),
     Policy("informative", "Informative Trajectories", "informative", "onnx"),
-    Policy("lookaround-entropy", "Look Around (entropy)", "lookaround-entropy", "onnx"),
-    Policy("lookaround-cosine", "Look Around (cosine)", "lookaround-cosine", "onnx"),
-    Policy("lookaround-euclidean", "Look Around (euclidean)", "lookaround-euclidean", "onnx"),
-    Policy("lookaround-count", "Look Around (count)", "lookaround-count", "onnx"),
+    Policy("lookaround-entropy", "Look Around, entropy", "lookaround-entropy", "onnx"),
+    Policy("lookaround-cosine", "Look Around, cosine", "lookaround-cosine", "onnx"),
+    Policy("lookaround-euclidean", "Look Around, euclidean", "lookaround-euclidean", "onnx"),
+    Policy("lookaround-count", "Look Around, count", "lookaround-count", "onnx"),
 )
 """Every policy of the comparison, in table order."""
 
@@ -138,7 +138,8 @@ def run_policy(policy: Policy, args: Args, binary: Path) -> dict:
     """Every episode of one policy: ``{"episodes": [...], "picture": ...}``, or why it could not run."""
     model = Path(args.policies_dir) / f"{policy.name}.onnx" if policy.source == "onnx" else None
     if model is not None and not model.exists():
-        return {"missing": f"no {model}"}
+        shown = model.relative_to(ROOT) if model.is_relative_to(ROOT) else model
+        return {"missing": f"no {shown}"}
     child = GymProcess(
         policy.reward,
         binary=binary,
