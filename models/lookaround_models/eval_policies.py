@@ -22,7 +22,6 @@ The table is mean +- standard deviation over all episodes (scenes x seeds). Marg
 (same scene and seed); their spread is over seeds (each seed's mean over the scenes).
 """
 
-import argparse
 import json
 import statistics
 import subprocess
@@ -33,6 +32,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+from lookaround_models.cli import dataclass_parser
 from lookaround_models.gym_env import ROOT, SPLITS, GymProcess, find_binary
 
 TEST_FIRST_SEED = SPLITS["test"][0]
@@ -104,12 +104,7 @@ class Args:
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    defaults = Args()
-    for name, default in vars(defaults).items():
-        parser.add_argument("--" + name.replace("_", "-"), type=type(default), default=default)
+    parser = dataclass_parser(Args, __doc__)
     args = Args(**vars(parser.parse_args(argv)))
     if args.scenes < 1 or args.seeds < 1 or args.steps < 1:
         parser.error("--scenes, --seeds and --steps must be at least 1")

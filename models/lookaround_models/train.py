@@ -16,16 +16,12 @@ Everything a run writes goes under ``--out-dir``:
     resume-<decision>/      progress.csv of a run resumed at that decision
 """
 
-import argparse
-import ast
 import csv
-import inspect
-import itertools
 import json
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +31,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
+from lookaround_models.cli import dataclass_parser
 from lookaround_models.export_policy import export
 from lookaround_models.gym_env import REWARDS, LookaroundVecEnv
 from lookaround_models.sb3_policy import PaperPolicy
@@ -97,35 +94,9 @@ class Args:
     """Torch's intra-op threads; 0: the cores this process may run on (rollouts and updates alternate)."""
 
 
-def _bool(text: str) -> bool:
-    if text.lower() in ("1", "true", "yes", "on"):
-        return True
-    if text.lower() in ("0", "false", "no", "off"):
-        return False
-    raise argparse.ArgumentTypeError(f"{text!r}: expected true or false")
-
-
 def parse_args(argv: list[str] | None = None) -> Args:
     """``--field value`` for every field of ``Args``, with its docstring as help."""
-
-    docs: dict[str, str] = {}
-    tree = ast.parse(inspect.getsource(Args))
-    body = tree.body[0].body
-    for a, b in itertools.pairwise(body):
-        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
-            docs[a.target.id] = b.value.value
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    defaults = Args()
-    for f in fields(Args):
-        default = getattr(defaults, f.name)
-        parser.add_argument(
-            "--" + f.name.replace("_", "-"),
-            type=_bool if isinstance(default, bool) else type(default),
-            default=default,
-            help=f"{docs.get(f.name, '')} ({default!r})",
-        )
+    parser = dataclass_parser(Args, __doc__)
     args = Args(**vars(parser.parse_args(argv)))
     if args.reward not in REWARDS:
         parser.error(f"--reward {args.reward}: expected one of {', '.join(REWARDS)}")
