@@ -99,9 +99,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 } else {
                     sessions.iter().find(|s| s.name == args.session)
                 };
-                let session = session.with_context(|| {
-                    format!("no session {:?} in {}", args.session, input.display())
-                })?;
+                let session = session
+                    .with_context(|| format!("no session {:?} in {}", args.session, input.display()))?;
                 files.extend(session.files.iter().cloned());
             } else {
                 files.push(input.clone());
@@ -119,7 +118,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             .map(drop)
             .unwrap_or_else(|never| match never {});
         }
-        eprintln!("replay: {} file(s), {published} messages published on {url:?}", files.len());
+        eprintln!(
+            "replay: {} file(s), {published} messages published on {url:?}",
+            files.len()
+        );
     } else {
         if args.inputs.len() > 1 {
             bail!("one LCM log at a time (got {} inputs)", args.inputs.len());
@@ -131,11 +133,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             .with_context(|| format!("cannot read {}", first.display()))?
         {
             if wanted(&event.channel) {
-                clock.wait_for(u64::try_from(event.timestamp_us).unwrap_or(0).saturating_mul(1000));
+                clock.wait_for(
+                    u64::try_from(event.timestamp_us)
+                        .unwrap_or(0)
+                        .saturating_mul(1000),
+                );
                 publish(&event.channel, &event.data);
             }
         }
-        eprintln!("replay: {published} messages of {} published on {url:?}", first.display());
+        eprintln!(
+            "replay: {published} messages of {} published on {url:?}",
+            first.display()
+        );
     }
     if failed > 0 {
         bail!("{failed} messages could not be published");
