@@ -250,6 +250,22 @@ def test_sigkill_mid_recording_loses_at_most_the_open_chunk(
     assert _queue(lookaround_bin, "verify", "--dir", queue_dir).returncode == 0
 
 
+def _replay_into(lc, lookaround_bin, source, url, *flags):
+    """Runs `lookaround replay` while `lc` handles what arrives; returns (seconds it took, its stderr)."""
+    replay = subprocess.Popen(
+        [str(lookaround_bin), "replay", source, "--url", url, *flags], stderr=subprocess.PIPE, text=True
+    )
+    started = time.monotonic()
+    while replay.poll() is None and time.monotonic() - started < 60:
+        lc.handle_timeout(50)
+    elapsed = time.monotonic() - started
+    for _ in range(5):
+        lc.handle_timeout(50)
+    _, err = replay.communicate(timeout=30)
+    assert replay.returncode == 0, err
+    return elapsed, err
+
+
 def test_replay_publishes_a_recorded_session_as_it_was_recorded(
     lookaround_bin, lcm_py_types, sim_log, udpm_url, tmp_path
 ):
@@ -265,29 +281,16 @@ def test_replay_publishes_a_recorded_session_as_it_was_recorded(
         "LOOKAROUND_.*", lambda channel, data: got.setdefault(channel, []).append(data)
     ).set_queue_capacity(1000)
     # 75 s of log time at 25x: about 3 s.
-    replay = subprocess.Popen(
-        [
-            str(lookaround_bin),
-            "replay",
-            queue_dir,
-            "--url",
-            udpm_url,
-            "--speed",
-            "25",
-            "--channels",
-            "LOOKAROUND_(RGBD|ODOM|DETECTIONS)",
-        ],
-        stderr=subprocess.PIPE,
-        text=True,
+    elapsed, err = _replay_into(
+        lc,
+        lookaround_bin,
+        queue_dir,
+        udpm_url,
+        "--speed",
+        "25",
+        "--channels",
+        "LOOKAROUND_(RGBD|ODOM|DETECTIONS)",
     )
-    started = time.monotonic()
-    while replay.poll() is None and time.monotonic() - started < 60:
-        lc.handle_timeout(100)
-    elapsed = time.monotonic() - started
-    for _ in range(5):
-        lc.handle_timeout(100)
-    _, err = replay.communicate(timeout=30)
-    assert replay.returncode == 0, err
     frames = [lcm_py_types.rgbd_frame_t.decode(d) for d in got.get("LOOKAROUND_RGBD", [])]
     assert len(frames) == session["keyframes"], err
     assert len(got["LOOKAROUND_ODOM"]) == session["keyframes"]
@@ -300,26 +303,7 @@ def test_replay_publishes_a_recorded_session_as_it_was_recorded(
     odom = []
     lc.subscribe("LOOKAROUND_ODOM", lambda _c, data: odom.append(data)).set_queue_capacity(1000)
     got.clear()
-    replay = subprocess.Popen(
-        [
-            str(lookaround_bin),
-            "replay",
-            sim_log,
-            "--url",
-            udpm_url,
-            "--speed",
-            "0",
-            "--channels",
-            "LOOKAROUND_ODOM",
-        ],
-        stderr=subprocess.PIPE,
-        text=True,
+    _, err = _replay_into(
+        lc, lookaround_bin, sim_log, udpm_url, "--speed", "0", "--channels", "LOOKAROUND_ODOM"
     )
-    started = time.monotonic()
-    while replay.poll() is None and time.monotonic() - started < 60:
-        lc.handle_timeout(50)
-    for _ in range(5):
-        lc.handle_timeout(50)
-    _, err = replay.communicate(timeout=30)
-    assert replay.returncode == 0, err
     assert len(odom) == STEPS and set(got) == {"LOOKAROUND_ODOM"}, err
