@@ -10,13 +10,12 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use lcm_types::lookaround::{Counter, DisagreementMap, Goal, ObjectSummary, StageLatency, Status};
-use lookaround_plan::{FrontierConfig, PlannerConfig, RandomConfig, RandomGoals};
-use lookaround_policy::{OnnxPolicy, PolicyInput};
+use lookaround_plan::{FrontierConfig, PlannerConfig, RandomConfig};
 use lookaround_ports::{OutputPort, Ports};
 use serde::Deserialize;
 
 use crate::config::Config;
-use crate::navigate::{Navigator, goal_message, window_goal};
+use crate::navigate::{GoalSource, Navigator, goal_message};
 use crate::pipeline::{Inputs, percentile, push_bounded};
 
 /// Which policy chooses the long-term goals.
@@ -143,22 +142,6 @@ impl DaemonConfig {
     }
 }
 
-enum GoalSource {
-    Onnx(Box<OnnxPolicy>),
-    Random(Box<RandomGoals>),
-    Frontier(FrontierConfig),
-}
-
-impl std::fmt::Debug for GoalSource {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Self::Onnx(_) => "Onnx",
-            Self::Random(_) => "Random",
-            Self::Frontier(_) => "Frontier",
-        })
-    }
-}
-
 /// What the daemon reports about its outputs (the goal loop counts in `nav.counters`).
 #[derive(Debug, Default, Clone)]
 pub struct DaemonCounters {
@@ -204,13 +187,7 @@ impl Daemon {
             .clone()
             .map(crate::recorder::Recorder::open)
             .transpose()?;
-        let source = match d.policy {
-            PolicyKind::Onnx => {
-                GoalSource::Onnx(Box::new(OnnxPolicy::load(&d.model_path, config.map.topdown.k)?))
-            }
-            PolicyKind::Random => GoalSource::Random(Box::new(RandomGoals::new(d.random.clone()))),
-            PolicyKind::Frontier => GoalSource::Frontier(d.frontier.clone()),
-        };
+        let source = GoalSource::open(d.policy, &d, config.map.topdown.k)?;
         let p = &config.ports;
         let now = Instant::now();
         Ok(Self {
@@ -279,23 +256,11 @@ impl Daemon {
         let started = Instant::now();
         let (source, map, policy_ns) = (&mut self.source, &self.inputs.map, &mut self.policy_ns);
         let result = self.nav.replan(map, |grid, planner, start, reached| {
-            Ok(match source {
-                GoalSource::Frontier(config) => {
-                    lookaround_plan::frontier_goal_avoiding(grid, planner, start, config, reached)?.goal
-                }
-                GoalSource::Random(random) => random.next_goal(planner, start)?,
-                GoalSource::Onnx(policy) => {
-                    let maps = map.topdown();
-                    let t = Instant::now();
-                    let g = policy.goal(&PolicyInput {
-                        disagreement: &maps.disagreement,
-                        explored: &maps.explored,
-                        yaw_rad: maps.agent_yaw_rad,
-                    })?;
-                    push_bounded(policy_ns, t.elapsed().as_nanos() as u64);
-                    window_goal(&maps, g.u, g.v)
-                }
-            })
+            let (goal, inference) = source.choose(map, grid, planner, start, reached)?;
+            if let Some(inference) = inference {
+                push_bounded(policy_ns, inference.as_nanos() as u64);
+            }
+            Ok(goal)
         });
         let Some(result) = result else { return };
         push_bounded(&mut self.replan_ns, started.elapsed().as_nanos() as u64);
@@ -609,11 +574,7 @@ impl Daemon {
             let mut d = new.daemon.clone();
             d.policy = self.config.policy;
             d.model_path.clone_from(&self.config.model_path);
-            match &mut self.source {
-                GoalSource::Frontier(frontier) => frontier.clone_from(&d.frontier),
-                GoalSource::Random(random) => **random = RandomGoals::new(d.random.clone()),
-                GoalSource::Onnx(_) => {}
-            }
+            self.source.reconfigure(&d);
             self.nav.set_config(&d);
             self.config = d;
         }

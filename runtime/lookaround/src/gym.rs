@@ -37,15 +37,14 @@ use anyhow::Context as _;
 use lookaround_daemon::ingest::Ingest;
 use lookaround_daemon::sync::Synced;
 use lookaround_map::{Rewards, ScoreKind, SemanticMap, TopDownMaps};
-use lookaround_plan::{FrontierConfig, RandomConfig, RandomGoals};
-use lookaround_policy::{OnnxPolicy, PolicyInput};
+use lookaround_plan::{RandomConfig, RandomGoals};
 use lookaround_sim::picture::{Canvas, PlanView};
 use lookaround_sim::{ObjectKind, Observation, Scene, Sim};
 use serde_json::json;
 
 use crate::config::Config;
 use crate::daemon::PolicyKind;
-use crate::navigate::{Navigator, goal_message, window_goal};
+use crate::navigate::{GoalSource, Navigator, goal_message, window_goal};
 use crate::sim::{Driver, Walk};
 
 /// The hello's first bytes; the number is the protocol's version.
@@ -143,25 +142,6 @@ pub struct Args {
     pub out: Option<PathBuf>,
 }
 
-/// A goal source of the daemon, run by the child for `A` requests: the same library calls as
-/// `lookaround run`'s (`frontier_goal_avoiding`, `RandomGoals::next_goal`, `OnnxPolicy::goal` on the map's
-/// top-down input, then `window_goal`).
-enum OwnPolicy {
-    Random(Box<RandomGoals>),
-    Frontier(FrontierConfig),
-    Onnx(Box<OnnxPolicy>),
-}
-
-impl std::fmt::Debug for OwnPolicy {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Self::Random(_) => "Random",
-            Self::Frontier(_) => "Frontier",
-            Self::Onnx(_) => "Onnx",
-        })
-    }
-}
-
 /// One episode's world: the simulator, the map fed as the daemon feeds it, the goal loop, the robot's driver.
 #[derive(Debug)]
 struct Episode {
@@ -192,7 +172,8 @@ struct Gym {
     /// The detector seed `sim` was built with.
     sim_detector_seed: u64,
     episode: Option<Episode>,
-    own: Option<OwnPolicy>,
+    /// The daemon's goal source for `A` requests (`--policy`).
+    own: Option<GoalSource>,
 }
 
 /// What a request asks for.
@@ -281,15 +262,13 @@ impl Gym {
             args.episode_steps
         );
         let d = &config.daemon;
-        let own = match args.policy {
-            None => None,
-            Some(PolicyKind::Random) => Some(OwnPolicy::Random(Box::new(RandomGoals::new(d.random.clone())))),
-            Some(PolicyKind::Frontier) => Some(OwnPolicy::Frontier(d.frontier.clone())),
-            Some(PolicyKind::Onnx) => Some(OwnPolicy::Onnx(Box::new(
-                OnnxPolicy::load(&d.model_path, config.map.topdown.k)
-                    .with_context(|| format!("--policy onnx: cannot load {}", d.model_path.display()))?,
-            ))),
-        };
+        let own = args
+            .policy
+            .map(|kind| {
+                GoalSource::open(kind, d, config.map.topdown.k)
+                    .with_context(|| format!("--policy {}", kind.name()))
+            })
+            .transpose()?;
         Ok(Self {
             sim_detector_seed: config.sim.detector.seed,
             config,
@@ -318,7 +297,7 @@ impl Gym {
             }
         };
         self.sim_detector_seed = detector_seed;
-        if let Some(OwnPolicy::Random(random)) = &mut self.own {
+        if let Some(GoalSource::Random(random)) = &mut self.own {
             **random = RandomGoals::new(RandomConfig {
                 seed: episode_seed.unwrap_or(self.config.daemon.random.seed),
                 ..self.config.daemon.random.clone()
@@ -376,30 +355,11 @@ impl Gym {
                 return Err("A (step with the child's own policy) needs `lookaround gym --policy`".into());
             }
             (None, Some(own)) => {
-                let maps = &e.maps;
-                let planned = e.nav.replan(&e.map, |grid, planner, start, reached| {
-                    Ok(match own {
-                        OwnPolicy::Frontier(config) => {
-                            lookaround_plan::frontier_goal_avoiding(grid, planner, start, config, reached)?
-                                .goal
-                        }
-                        OwnPolicy::Random(random) => random.next_goal(planner, start)?,
-                        OwnPolicy::Onnx(policy) => {
-                            let g = policy.goal(&PolicyInput {
-                                disagreement: &maps.disagreement,
-                                explored: &maps.explored,
-                                yaw_rad: maps.agent_yaw_rad,
-                            })?;
-                            window_goal(maps, g.u, g.v)
-                        }
-                    })
+                let map = &e.map;
+                let planned = e.nav.replan(map, |grid, planner, start, reached| {
+                    Ok(own.choose(map, grid, planner, start, reached)?.0)
                 });
-                let name = match own {
-                    OwnPolicy::Random(_) => PolicyKind::Random.name(),
-                    OwnPolicy::Frontier(_) => PolicyKind::Frontier.name(),
-                    OwnPolicy::Onnx(_) => PolicyKind::Onnx.name(),
-                };
-                (planned, name)
+                (planned, own.kind().name())
             }
         };
         let plan_error = match planned {

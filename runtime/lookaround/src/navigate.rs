@@ -3,17 +3,94 @@
 //! motion, cells assumed free where the robot has been, the planner's grid cut from the explored map, when
 //! to replan, and planning to the goal a goal source chose.
 //!
-//! Not for: ports, messages beyond the GOAL it describes, or choosing goals — the caller passes the goal
-//! source in as a closure.
+//! The goal sources both use are here too ([`GoalSource`]: the policy network, random goals, frontiers), so
+//! that `run` and `gym --policy` choose goals with the same calls.
+//!
+//! Not for: ports, or messages beyond the GOAL it describes.
 
 use std::f64::consts::{PI, TAU};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use lcm_types::lookaround::Goal;
 use lookaround_map::{CELL_FREE, CELL_OCCUPIED, ExploredView, SemanticMap, TopDownMaps};
-use lookaround_plan::{Cell, Grid, Planner, Point2, Pose2};
+use lookaround_plan::{Cell, FrontierConfig, Grid, Planner, Point2, Pose2, RandomGoals};
+use lookaround_policy::{OnnxPolicy, PolicyInput};
 
-use crate::daemon::DaemonConfig;
+use crate::daemon::{DaemonConfig, PolicyKind};
+
+/// Where the long-term goals come from: `[daemon] policy` of `lookaround run`, `--policy` of `lookaround gym`.
+pub enum GoalSource {
+    /// The exported policy network on the map's top-down input.
+    Onnx(Box<OnnxPolicy>),
+    /// A random reachable goal.
+    Random(Box<RandomGoals>),
+    /// The nearest frontier not near a goal already reached.
+    Frontier(FrontierConfig),
+}
+
+impl std::fmt::Debug for GoalSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.kind().name())
+    }
+}
+
+impl GoalSource {
+    /// The source of `kind` configured by `config`; the network is loaded (and its shape checked against
+    /// the map's `k`) here, so a wrong model is an error at start.
+    pub fn open(kind: PolicyKind, config: &DaemonConfig, k: usize) -> anyhow::Result<Self> {
+        Ok(match kind {
+            PolicyKind::Onnx => GoalSource::Onnx(Box::new(OnnxPolicy::load(&config.model_path, k)?)),
+            PolicyKind::Random => GoalSource::Random(Box::new(RandomGoals::new(config.random.clone()))),
+            PolicyKind::Frontier => GoalSource::Frontier(config.frontier.clone()),
+        })
+    }
+
+    /// Which kind it is.
+    pub fn kind(&self) -> PolicyKind {
+        match self {
+            GoalSource::Onnx(_) => PolicyKind::Onnx,
+            GoalSource::Random(_) => PolicyKind::Random,
+            GoalSource::Frontier(_) => PolicyKind::Frontier,
+        }
+    }
+
+    /// Takes reloaded `[daemon.frontier]` / `[daemon.random]` settings (the network is kept).
+    pub fn reconfigure(&mut self, config: &DaemonConfig) {
+        match self {
+            GoalSource::Frontier(frontier) => frontier.clone_from(&config.frontier),
+            GoalSource::Random(random) => **random = RandomGoals::new(config.random.clone()),
+            GoalSource::Onnx(_) => {}
+        }
+    }
+
+    /// A goal for [`Navigator::replan`]'s `choose`, and the network's inference time when it ran.
+    pub fn choose(
+        &mut self,
+        map: &SemanticMap,
+        grid: &Grid,
+        planner: &Planner,
+        start: Pose2,
+        reached: &[Point2],
+    ) -> anyhow::Result<(Point2, Option<Duration>)> {
+        Ok(match self {
+            GoalSource::Frontier(config) => (
+                lookaround_plan::frontier_goal_avoiding(grid, planner, start, config, reached)?.goal,
+                None,
+            ),
+            GoalSource::Random(random) => (random.next_goal(planner, start)?, None),
+            GoalSource::Onnx(policy) => {
+                let maps = map.topdown();
+                let started = Instant::now();
+                let g = policy.goal(&PolicyInput {
+                    disagreement: &maps.disagreement,
+                    explored: &maps.explored,
+                    yaw_rad: maps.agent_yaw_rad,
+                })?;
+                (window_goal(&maps, g.u, g.v), Some(started.elapsed()))
+            }
+        })
+    }
+}
 
 /// What the loop counts.
 #[derive(Debug, Default, Clone)]

@@ -188,9 +188,9 @@ impl Inputs {
                 }
             }
         }
-        let map_ns = self.map_time_ns();
-        if let Some(recorder) = &mut self.recorder
-            && self.last_fused_stamp_ns.is_some()
+        // Map time moves only when a frame is fused.
+        if !fused.is_empty()
+            && let (Some(recorder), Some(map_ns)) = (&mut self.recorder, self.last_fused_stamp_ns)
             && recorder.snapshot_due(map_ns)
         {
             let snapshot = crate::recorder::map_snapshot(&self.map, "periodic", map_ns);

@@ -95,24 +95,23 @@ fn sessions(dir: &Path) -> anyhow::Result<Vec<Session>> {
     Ok(lookaround_queue::sessions(dir)?)
 }
 
+/// The session called `name` in `dir`, or the newest for `latest`; the error lists what there is.
+pub fn find_session(dir: &Path, name: &str) -> anyhow::Result<Session> {
+    let mut all = sessions(dir)?;
+    if name == "latest" {
+        return all
+            .pop()
+            .with_context(|| format!("{}: the queue holds no session", dir.display()));
+    }
+    let names: Vec<String> = all.iter().map(|s| s.name.clone()).collect();
+    all.into_iter()
+        .find(|s| s.name == name)
+        .with_context(|| format!("no session {name:?} in {}; there are: {names:?}", dir.display()))
+}
+
 /// `2026-12-15 01:10:00.123` (UTC) of a log time.
 fn utc(unix_ns: u64) -> String {
-    let stamp = lookaround_queue::files::utc_stamp(i64::try_from(unix_ns).unwrap_or(i64::MAX));
-    let b = stamp.as_bytes();
-    let ms = unix_ns / 1_000_000 % 1000;
-    if b.len() != 16 {
-        return stamp;
-    }
-    let s = |r: std::ops::Range<usize>| &stamp[r];
-    format!(
-        "{}-{}-{} {}:{}:{}.{ms:03}",
-        s(0..4),
-        s(4..6),
-        s(6..8),
-        s(9..11),
-        s(11..13),
-        s(13..15)
-    )
+    lookaround_queue::files::utc_display(i64::try_from(unix_ns).unwrap_or(i64::MAX))
 }
 
 /// Whether the error is a file that went away while we looked (the daemon renamed or deleted it).
@@ -464,16 +463,7 @@ fn write_png(
 }
 
 fn export((dir, limit): (PathBuf, usize), name: &str, out: &Path) -> anyhow::Result<()> {
-    let all = sessions(&dir)?;
-    let session = if name == "latest" {
-        all.last()
-            .with_context(|| format!("{}: the queue holds no session", dir.display()))?
-    } else {
-        all.iter().find(|s| s.name == name).with_context(|| {
-            let names: Vec<&str> = all.iter().map(|s| s.name.as_str()).collect();
-            format!("no session {name:?} in {}; there are: {names:?}", dir.display())
-        })?
-    };
+    let session = find_session(&dir, name)?;
     let mut exporter = Exporter::new(out)?;
     let mut stopped = Vec::new();
     for path in &session.files {
@@ -509,15 +499,4 @@ fn export((dir, limit): (PathBuf, usize), name: &str, out: &Path) -> anyhow::Res
         }
     );
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn log_times_print_as_utc_with_milliseconds() {
-        assert_eq!(utc(1_700_000_000_123_456_789), "2023-11-14 22:13:20.123");
-        assert_eq!(utc(0), "1970-01-01 00:00:00.000");
-    }
 }

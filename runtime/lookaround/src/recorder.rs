@@ -197,20 +197,20 @@ impl Recorder {
             .map(|p| snapshot.stamp_ns.saturating_add(p));
         let Some(tx) = &self.tx else { return };
         let job = Job::Snapshot(Box::new(snapshot));
+        // Err(true): the writer thread is gone; Err(false): it is busy.
         let sent = if wait {
-            tx.send(job).map_err(|_| TrySendError::Disconnected(()))
+            tx.send(job).map_err(|_| true)
         } else {
-            tx.try_send(job).map_err(|e| match e {
-                TrySendError::Full(_) => TrySendError::Full(()),
-                TrySendError::Disconnected(_) => TrySendError::Disconnected(()),
-            })
+            tx.try_send(job)
+                .map_err(|e| matches!(e, TrySendError::Disconnected(_)))
         };
         match sent {
             Ok(()) => self.snapshots += 1,
-            Err(TrySendError::Full(())) => self.snapshots_dropped_busy += 1,
-            Err(TrySendError::Disconnected(())) => {
+            Err(gone) => {
                 self.snapshots_dropped_busy += 1;
-                self.writer_stopped();
+                if gone {
+                    self.writer_stopped();
+                }
             }
         }
     }

@@ -93,15 +93,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         let mut files = Vec::new();
         for input in &args.inputs {
             if input.is_dir() {
-                let sessions = lookaround_queue::sessions(input)?;
-                let session = if args.session == "latest" {
-                    sessions.last()
-                } else {
-                    sessions.iter().find(|s| s.name == args.session)
-                };
-                let session = session
-                    .with_context(|| format!("no session {:?} in {}", args.session, input.display()))?;
-                files.extend(session.files.iter().cloned());
+                let session = crate::queue::find_session(input, &args.session)?;
+                files.extend(session.files);
             } else {
                 files.push(input.clone());
             }

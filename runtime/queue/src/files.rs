@@ -22,17 +22,32 @@ pub(crate) fn stem(start_unix_ns: i64, seq: u32) -> String {
     format!("session-{}-{seq:05}", utc_stamp(start_unix_ns))
 }
 
-/// `YYYYMMDDTHHMMSSZ` of a Unix time in nanoseconds.
+/// `YYYYMMDDTHHMMSSZ` of a Unix time in nanoseconds (file names).
 pub fn utc_stamp(unix_ns: i64) -> String {
+    let [year, month, day, hour, minute, second] = utc_fields(unix_ns);
+    format!("{year:04}{month:02}{day:02}T{hour:02}{minute:02}{second:02}Z")
+}
+
+/// `YYYY-MM-DD HH:MM:SS.mmm` (UTC) of a Unix time in nanoseconds (for people).
+pub fn utc_display(unix_ns: i64) -> String {
+    let [year, month, day, hour, minute, second] = utc_fields(unix_ns);
+    let ms = unix_ns.rem_euclid(1_000_000_000) / 1_000_000;
+    format!("{year:04}-{month:02}-{day:02} {hour:02}:{minute:02}:{second:02}.{ms:03}")
+}
+
+/// Year, month, day, hour, minute, second (UTC) of a Unix time in nanoseconds.
+fn utc_fields(unix_ns: i64) -> [i64; 6] {
     let secs = unix_ns.div_euclid(1_000_000_000);
     let (days, secs_of_day) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
     let (year, month, day) = civil_from_days(days);
-    format!(
-        "{year:04}{month:02}{day:02}T{:02}{:02}{:02}Z",
+    [
+        year,
+        month,
+        day,
         secs_of_day / 3600,
         secs_of_day / 60 % 60,
-        secs_of_day % 60
-    )
+        secs_of_day % 60,
+    ]
 }
 
 /// Proleptic Gregorian (year, month, day) of a day count since 1970-01-01, by 400-year eras.
@@ -98,6 +113,8 @@ mod tests {
         assert_eq!(utc_stamp(0), "19700101T000000Z");
         assert_eq!(utc_stamp(951_782_400 * 1_000_000_000), "20000229T000000Z");
         assert_eq!(utc_stamp(1_700_000_000_123_456_789), "20231114T221320Z");
+        assert_eq!(utc_display(1_700_000_000_123_456_789), "2023-11-14 22:13:20.123");
+        assert_eq!(utc_display(0), "1970-01-01 00:00:00.000");
         assert_eq!(stem(0, 7), "session-19700101T000000Z-00007");
         assert!(stem(1_700_000_000_000_000_000, 99_999) < stem(1_700_000_001_000_000_000, 0));
     }
