@@ -39,20 +39,36 @@ if [ ${#need_pkgs[@]} -gt 0 ]; then
 fi
 
 # --- Python virtualenv under the repo ---------------------------------------------------------------
+# Installed with uv (pinned below, itself from PyPI): it unpacks each wheel once into a cache inside the
+# venv and hard-links it into place, so a fresh install needs ~4.5 GB of disk at its peak and takes ~15 s,
+# where pip holds every downloaded wheel beside the unpacked copy (8.5 GB peak, 75 s; CI once ran out).
+# tools/requirements-overrides.txt leaves out triton (1 GB of GPU kernel compilers torch never loads on CPU).
 venv="$root/.venv"
 req="$root/tools/requirements.txt"
+overrides="$root/tools/requirements-overrides.txt"
+uv_version=0.13.15
 stamp="$venv/.requirements.sha256"
-# The pins and models/ (installed editable: its code is live, its metadata is not) decide a reinstall.
-want="$(cat "$req" "$root/models/pyproject.toml" | sha256sum | cut -d' ' -f1)"
+# The pins, the overrides, uv's version and models/ (installed editable: its code is live, its metadata
+# is not) decide a reinstall.
+want="$( (cat "$req" "$overrides" "$root/models/pyproject.toml"; echo "uv $uv_version") | sha256sum | cut -d' ' -f1)"
 if [ ! -x "$venv/bin/python" ]; then
     say "creating $venv"
     python3 -m venv "$venv"
 fi
 if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
-    # A fresh venv takes about 1.5 min here, most of it torch's ~3 GB of wheels.
-    say "installing Python packages from tools/requirements.txt, and models/ (editable)"
-    "$venv/bin/pip" install -q --disable-pip-version-check -r "$req"
-    "$venv/bin/pip" install -q --disable-pip-version-check --no-deps -e "$root/models"
+    free_mb="$(df -Pm "$venv" | awk 'NR == 2 { print $4 }')"
+    if [ "$free_mb" -lt 6000 ]; then
+        say "WARNING: $free_mb MB free on the disk of $venv; the Python packages need ~4.5 GB and a cold" \
+            "Rust build ~2 GB more (df -h $venv)"
+    fi
+    say "installing Python packages from tools/requirements.txt, and models/ (editable), with uv $uv_version"
+    "$venv/bin/pip" install -q --disable-pip-version-check --no-cache-dir "uv==$uv_version"
+    export UV_CACHE_DIR="$venv/.uv-cache"   # same disk as the venv, so uv hard-links instead of copying
+    # The system's certificate store, as pip's: uv's own roots refuse a registry behind a TLS-inspecting
+    # proxy unless SSL_CERT_FILE happens to be set (measured here: "invalid peer certificate: UnknownIssuer").
+    export UV_SYSTEM_CERTS=1
+    "$venv/bin/uv" pip install --quiet --python "$venv/bin/python" -r "$req" --override "$overrides"
+    "$venv/bin/uv" pip install --quiet --python "$venv/bin/python" --no-deps -e "$root/models"
     echo "$want" >"$stamp"
 fi
 fi # only_network
