@@ -4,11 +4,12 @@
     python -m lookaround_models.eval_policies --scenes 1 --seeds 1 --steps 40 --out-dir /tmp/eval
 
 Every policy drives the same ``lookaround gym`` episodes (test split, scenes ``1_100_000 + i``, each with
-``--seeds`` episode seeds that seed the synthetic detector's errors and the random goal source) for the
+``--seeds`` episode seeds that seed the synthetic detector's errors and the random and sampled goals) for the
 same ``--steps`` simulator steps. The goal of every decision is chosen inside the child by the daemon's own
 code: ``random`` and ``frontier`` are the daemon's non-learned goal sources; every learned policy is its ONNX
 file in ``--policies-dir`` run by the daemon's tract runner on the map's input (H computed with the policy's
-own disagreement score, as in its training). Per episode (``lookaround gym``'s end-of-episode ``report``):
+own disagreement score, as in its training), its goal drawn from the policy's Gaussian as in training and
+in the daemon (``[daemon.onnx] sample``). Per episode (``lookaround gym``'s end-of-episode ``report``):
 
     total disagreement   sum over the map's objects of the entropy of the mean softmax (Eq. 1), whatever the
                          policy's own score
@@ -56,6 +57,7 @@ POLICIES = (
     Policy("random", "Random goals", "lookaround-entropy", "random"),
     Policy("frontier", "Frontier exploration", "lookaround-entropy", "frontier"),
     Policy("untrained", "the network before training, seed 0", "lookaround-entropy", "onnx"),
+    Policy("imitation", "the network fitted to frontier goals, PPO's start", "coverage", "onnx"),
     Policy("coverage", "Coverage, NeuralSLAM's global policy", "coverage", "onnx"),
     Policy("curiosity", "Semantic Curiosity", "curiosity", "onnx"),
     Policy("seal", "SEAL", "seal", "onnx"),
@@ -66,6 +68,10 @@ POLICIES = (
     Policy("lookaround-count", "Look Around, count", "lookaround-count", "onnx"),
 )
 """Every policy of the comparison, in table order."""
+
+CONTROLS = {"untrained": "What training added", "imitation": "What PPO added to its start"}
+"""The learned networks the trained policies are paired with: where training started from, before and after
+the imitation warm start (``models/README.md``)."""
 
 METRICS = (
     ("disagreement", "total disagreement"),
@@ -86,7 +92,7 @@ class Args:
     scenes: int = 10
     """Test scenes: the first N of the test split (seeds 1_100_000 + i)."""
     seeds: int = 5
-    """Episode seeds per scene (0..N: the synthetic detector's errors and the random goals)."""
+    """Episode seeds per scene (0..N: the synthetic detector's errors and the random and sampled goals)."""
     steps: int = 300
     """Simulator steps per episode, the same for every policy (paper: 300)."""
     policies_dir: str = str(ROOT / "models" / "policies")
@@ -186,6 +192,14 @@ def paired_margin(a: list[dict], b: list[dict], key: str) -> tuple[float, float,
     return mean, std, per_seed
 
 
+def margin_cells(a: list[dict], b: list[dict]) -> tuple[str, list[float]]:
+    """The paired margins of ``a`` over ``b`` as table cells ("disagreement | explored"), and the per-seed
+    disagreement margins."""
+    d_mean, d_std, d_seeds = paired_margin(a, b, "disagreement")
+    a_mean, a_std, _ = paired_margin(a, b, "explored_m2")
+    return f"{d_mean:+.2f} ± {d_std:.2f} | {a_mean:+.1f} ± {a_std:.1f}", d_seeds
+
+
 def fmt(mean: float, std: float, key: str) -> str:
     if key.startswith("label_acc"):
         return f"{100 * mean:.1f} ± {100 * std:.1f} %"
@@ -242,11 +256,25 @@ def write_table(results: dict[str, dict], args: Args, argv: list[str], seconds: 
             episodes = results[p.name].get("episodes")
             if not episodes:
                 continue
-            d_mean, d_std, d_seeds = paired_margin(episodes, random, "disagreement")
-            a_mean, a_std, _ = paired_margin(episodes, random, "explored_m2")
+            cells, d_seeds = margin_cells(episodes, random)
             seeds = ", ".join(f"{m:+.2f}" for m in d_seeds)
-            row = f"| {p.name} | {d_mean:+.2f} ± {d_std:.2f} | {a_mean:+.1f} ± {a_std:.1f} | {seeds} |"
-            lines.append(row)
+            lines.append(f"| {p.name} | {cells} | {seeds} |")
+    for control, what in CONTROLS.items():
+        base = results[control].get("episodes")
+        if not base:
+            continue
+        lines += [
+            "",
+            f"## {what}: margins over the {control} network (paired, ± over seeds)",
+            "",
+            f"| policy | total disagreement - {control} | explored (m²) - {control} |",
+            "|---|---:|---:|",
+        ]
+        for p in POLICIES:
+            episodes = results[p.name].get("episodes")
+            if p.source != "onnx" or p.name in CONTROLS or not episodes:
+                continue
+            lines.append(f"| {p.name} | {margin_cells(episodes, base)[0]} |")
     return "\n".join(lines) + "\n"
 
 

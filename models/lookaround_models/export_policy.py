@@ -14,7 +14,7 @@ import torch
 from lookaround_models.policy_net import PolicyNet, PolicyNetConfig
 
 INPUT_NAMES = ["maps", "orientation_bin"]
-OUTPUT_NAMES = ["goal", "value"]
+OUTPUT_NAMES = ["goal", "value", "goal_logit_std"]
 
 
 def export(net: PolicyNet, out: Path) -> None:

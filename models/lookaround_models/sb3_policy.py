@@ -13,14 +13,19 @@ from lookaround_models.policy_net import PolicyNet, PolicyNetConfig
 
 
 class PaperPolicy(ActorCriticPolicy):
-    """SB3 wrapper over ``PolicyNet``: the network is ``self.net``; SB3's own MLP heads are not built."""
+    """SB3 wrapper over ``PolicyNet``: the network is ``self.net``; SB3's own MLP heads are not built.
 
-    def __init__(self, observation_space, action_space, lr_schedule, **kwargs):
-        self.map_size = int(observation_space["maps"].shape[-1])
-        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+    ``net_config`` (a dict of ``PolicyNetConfig`` fields but ``map_size``, which comes from the observation
+    space) is passed through ``policy_kwargs``.
+    """
+
+    def __init__(self, observation_space, action_space, lr_schedule, net_config: dict | None = None, **kw):
+        map_size = int(observation_space["maps"].shape[-1])
+        self.net_config = PolicyNetConfig(map_size=map_size, **(net_config or {}))
+        super().__init__(observation_space, action_space, lr_schedule, **kw)
 
     def _build(self, lr_schedule) -> None:
-        self.net = PolicyNet(PolicyNetConfig(map_size=self.map_size))
+        self.net = PolicyNet(self.net_config)
         self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
 
     @staticmethod
@@ -37,7 +42,7 @@ class PaperPolicy(ActorCriticPolicy):
         return value, dist.log_prob(actions).sum(dim=-1), dist.entropy().sum(dim=-1)
 
     def predict_values(self, obs) -> torch.Tensor:
-        return self.net.critic(self.net.features(*self._inputs(obs)))
+        return self.net.value(*self._inputs(obs))
 
     def _predict(self, observation, deterministic: bool = False) -> torch.Tensor:
         return self.forward(observation, deterministic)[0]

@@ -73,6 +73,17 @@ class Args:
     """Entropy coefficient (paper: 0.001)."""
     max_grad_norm: float = 0.5
     """Gradient-norm clip (paper: 0.5)."""
+    mean_bound: float = 3.0
+    """Bound of the policy's Gaussian mean in logit space (``PolicyNetConfig.mean_bound``)."""
+    log_std_init: float = 0.0
+    """Initial log std of the policy's Gaussian in logit space (``PolicyNetConfig.log_std_init``)."""
+    target_kl: float = 0.0
+    """If above 0, stop an update's epochs once the approximate KL from the rollout's policy exceeds 1.5 x
+    this (SB3's ``target_kl``; the paper has none)."""
+    value_warmup_decisions: int = 0
+    """For this many decisions only the critic's head learns; the encoder, trunk and actor stay as
+    ``--init-from`` left them, so the value loss of an untrained critic does not undo a warm start through
+    the trunk the actor shares."""
     normalize_reward: bool = True
     """Divide rewards by a running standard deviation of the discounted return (SB3 ``VecNormalize``, not
     the observations). Without it the critic's targets (~reward / (1 - gamma), hundreds) grow the trunk the
@@ -90,6 +101,9 @@ class Args:
     """Decisions between checkpoints."""
     resume: str = ""
     """A checkpoint zip to continue from (its step count and optimiser state carry on)."""
+    init_from: str = ""
+    """A ``PolicyNet`` state_dict to start from instead of the initialisation (``imitate fit`` writes one:
+    the frontier policy imitated); the Gaussian's log std is set to ``--log-std-init`` all the same."""
     torch_threads: int = 0
     """Torch's intra-op threads; 0: the cores this process may run on (rollouts and updates alternate)."""
 
@@ -100,6 +114,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
     args = Args(**vars(parser.parse_args(argv)))
     if args.reward not in REWARDS:
         parser.error(f"--reward {args.reward}: expected one of {', '.join(REWARDS)}")
+    if args.init_from and args.resume:
+        parser.error("--init-from and --resume exclude each other (a checkpoint carries its own weights)")
     return args
 
 
@@ -131,6 +147,34 @@ class EpisodeStats(BaseCallback):
             )
         self.logger.record("time/sim_steps", self.sim_steps)
         return not (self.total_sim_steps and self.sim_steps >= self.total_sim_steps)
+
+
+class ValueWarmup(BaseCallback):
+    """Freezes everything but the critic's head until ``decisions`` decisions were taken."""
+
+    def __init__(self, decisions: int):
+        super().__init__()
+        self.decisions = decisions
+        self.frozen = False
+
+    def _set(self, frozen: bool) -> None:
+        net = self.model.policy.net
+        for name, param in net.named_parameters():
+            param.requires_grad_(not frozen or name.startswith("critic."))
+        self.frozen = frozen
+
+    def _on_training_start(self) -> None:
+        if self.num_timesteps < self.decisions:
+            self._set(True)
+            print(f"train: only the critic learns until decision {self.decisions}", flush=True)
+
+    def _on_rollout_start(self) -> None:
+        if self.frozen and self.num_timesteps >= self.decisions:
+            self._set(False)
+            print(f"train: decision {self.num_timesteps}: every weight learns", flush=True)
+
+    def _on_step(self) -> bool:
+        return True
 
 
 def logged_sim_steps(out: Path, decision: int) -> int:
@@ -193,10 +237,20 @@ def main(argv: list[str] | None = None) -> None:
             ent_coef=args.ent_coef,
             vf_coef=args.vf_coef,
             max_grad_norm=args.max_grad_norm,
+            target_kl=args.target_kl or None,
             seed=args.seed,
+            policy_kwargs={
+                "net_config": {"mean_bound": args.mean_bound, "log_std_init": args.log_std_init}
+            },
             device="cpu",
             verbose=0,
         )
+    if args.init_from:
+        net = model.policy.net
+        net.load_state_dict(torch.load(args.init_from, map_location="cpu"))
+        with torch.no_grad():
+            net.actor_log_std.fill_(args.log_std_init)
+        print(f"train: weights from {args.init_from}, log std {args.log_std_init}", flush=True)
     # A resumed run logs beside the first (SB3's CSV writer starts its file anew).
     log_dir = out / f"resume-{model.num_timesteps}" if args.resume else out
     model.set_logger(configure(str(log_dir), ["csv"]))
@@ -210,6 +264,8 @@ def main(argv: list[str] | None = None) -> None:
             max(args.checkpoint_every // args.n_envs, 1), str(out / "checkpoints"), name_prefix="ppo"
         ),
     ]
+    if args.value_warmup_decisions:
+        callbacks.append(ValueWarmup(args.value_warmup_decisions))
     remaining = max(args.total_decisions - model.num_timesteps, 0)
     try:
         model.learn(remaining, callback=callbacks, reset_num_timesteps=not args.resume)

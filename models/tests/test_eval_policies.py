@@ -46,8 +46,17 @@ def test_eval_writes_a_row_and_a_panel_for_every_policy(tmp_path, lookaround_bin
         assert explored > 0.0, (name, cells)
         assert all(c != "—" for c in cells[:4]), (name, cells)
     assert "Not evaluated, no trained policy: `seal`" in table
-    margins = re.findall(r"^\| (\S+) \| ([+-][0-9.]+) ± ", table.split("## Margins")[1], re.M)
+    over_random, over_controls = table.split("## Margins over random")[1].split("## What training added")
+    over_untrained, over_imitation = over_controls.split("## What PPO added to its start")
+    margins = re.findall(r"^\| (\S+) \| ([+-][0-9.]+) ± ", over_random, re.M)
     assert {name for name, _ in margins} == {p.name for p in POLICIES} - {"random", "seal"}
+    trained = {p.name for p in POLICIES if p.source == "onnx"} - {"untrained", "imitation", "seal"}
+    for section in (over_untrained, over_imitation):
+        added = dict(re.findall(r"^\| (\S+) \| ([+-][0-9.]+ ± [0-9.]+) \|", section, re.M))
+        assert set(added) == trained, section
+        # The same network with the same score, scene and seed drives the same episode, sampled goals
+        # included.
+        assert added["lookaround-entropy"] == "+0.00 ± 0.00", added
 
     # One panel per policy, four to a row: the picture's size is that of ten panels of one panel's size.
     picture = Image.open(out / "trajectories.png")

@@ -25,10 +25,16 @@ def test_reset_and_step_follow_the_contract(lookaround_bin, small_config):
         assert env.observation_space.contains(obs)
         maps = obs["maps"]
         assert maps.shape == (2, 128, 128) and maps.dtype == np.float32
-        # The agent is drawn into M where it stands (the default window: 25.6 m centred on the origin).
+        # The agent is drawn into M where it stands: the default window (25.6 m, 0.2 m cells) follows it,
+        # its corner snapped to whole cells of the 51.2 m area centred on the origin.
         x, y, _ = info["pose"]
-        assert maps[1, int((y + 12.8) / 0.2), int((x + 12.8) / 0.2)] == 1.0
+        col, row = ((p + 25.6) / 0.2 for p in (x, y))
+        assert maps[1, int(row) - round(row - 64), int(col) - round(col - 64)] == 1.0
         assert 0 < (maps[1] == 1.0).sum() < 50
+        # The info says which window the maps cover: goal (u, v) is window_min + (u, v) * side.
+        (x0, y0), side = info["window_min_xy_m"], info["window_side_m"]
+        assert side == pytest.approx(25.6)
+        assert maps[1, int((y - y0) / 0.2), int((x - x0) / 0.2)] == 1.0
         assert info["sim_steps"] == 0 and info["scene_seed"] == TEST_SCENE
         steps, nav_steps, decisions, done = 0, 0, 0, False
         rng = np.random.default_rng(0)

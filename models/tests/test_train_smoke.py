@@ -51,7 +51,9 @@ def test_train_writes_checkpoint_csv_and_onnx_then_resumes(
     model = onnx.load(str(out / "policy.onnx"))
     onnx.checker.check_model(model)
     assert [i.name for i in model.graph.input] == ["maps", "orientation_bin"]
-    # The daemon's runner loads it (interface checked at load) and returns a goal.
+    assert [o.name for o in model.graph.output] == ["goal", "value", "goal_logit_std"]
+    # The daemon's runner loads it (interface checked at load) and returns a goal and the Gaussian's spread,
+    # still the initial std 1 after so few updates at the paper's learning rate.
     cases = out / "case.bin"
     cases.write_bytes(b"\x00" * (8 + 4 * 2 * 128 * 128))
     goal = subprocess.run(
@@ -60,8 +62,9 @@ def test_train_writes_checkpoint_csv_and_onnx_then_resumes(
         capture_output=True,
         text=True,
     )
-    u, v, _ = goal.stdout.split()
+    u, v, _, std_u, std_v = goal.stdout.split()
     assert 0.0 <= float(u) <= 1.0 and 0.0 <= float(v) <= 1.0
+    assert abs(float(std_u) - 1.0) < 0.01 and abs(float(std_v) - 1.0) < 0.01
 
     log = _train(*common, "--resume", str(checkpoints[-1]), "--total-decisions", "24", "--out-dir", str(out))
     assert "resumed" in log and "at decision 16" in log

@@ -16,14 +16,15 @@ from stable_baselines3 import PPO
 
 
 def observations(config: Path, scenes: int) -> list[dict]:
-    """The first two observations (reset, then one decision to the window's centre) of each test scene."""
+    """The first two observations (reset, then one decision to a goal 2.56 m east of the window's centre: of
+    the robot, as the window follows it) of each test scene."""
     env = LookaroundEnv("lookaround-entropy", config=config)
     out = []
     try:
         for i in range(scenes):
             obs, _ = env.reset(options={"scene_seed": SPLITS["test"][0] + i})
             out.append(obs)
-            obs, *_ = env.step(np.array([0.5, 0.5]))
+            obs, *_ = env.step(np.array([0.6, 0.5]))
             out.append(obs)
     finally:
         env.close()

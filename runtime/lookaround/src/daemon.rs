@@ -15,7 +15,7 @@ use lookaround_ports::{OutputPort, Ports};
 use serde::Deserialize;
 
 use crate::config::Config;
-use crate::navigate::{GoalSource, Navigator, goal_message};
+use crate::navigate::{GoalSource, Navigator, OnnxConfig, goal_message};
 use crate::pipeline::{Inputs, percentile, push_bounded};
 
 /// Which policy chooses the long-term goals.
@@ -74,6 +74,8 @@ pub struct DaemonConfig {
     pub frontier: FrontierConfig,
     /// Random goals (for `policy = "random"`).
     pub random: RandomConfig,
+    /// How the network's goals are taken (for `policy = "onnx"`).
+    pub onnx: OnnxConfig,
 }
 
 impl Default for DaemonConfig {
@@ -93,6 +95,7 @@ impl Default for DaemonConfig {
             planner: PlannerConfig::default(),
             frontier: FrontierConfig::default(),
             random: RandomConfig::default(),
+            onnx: OnnxConfig::default(),
         }
     }
 }

@@ -20,9 +20,9 @@
 //! - At start the child sends a hello: `LKGYM001`, then `u32` K, `u32` episode steps, `u32` replan steps,
 //!   `u16` length and the reward's name (UTF-8).
 //! - Requests (at most [`MAX_REQUEST_BYTES`]): `R` + `u64` scene seed [+ `u64` episode seed] (reset; the
-//!   episode seed, when given, seeds the synthetic detector and the random goal source instead of the
-//!   configured seeds); `S` + `f32` u + `f32` v (step to the learner's goal); `A` (step to the goal of the
-//!   child's own `--policy`); `Q` (quit).
+//!   episode seed, when given, seeds the synthetic detector, the random goal source and the network's goal
+//!   draws instead of the configured seeds); `S` + `f32` u + `f32` v (step to the learner's goal); `A`
+//!   (step to the goal of the child's own `--policy`); `Q` (quit).
 //! - Replies: `O` + `u32` orientation bin + `f64` reward + `u8` done + `u32` info length + info (JSON) +
 //!   `f32` × K² H + `f32` × K² M; or `E` + a UTF-8 message. A request that breaks the framing (a length
 //!   over the bound, a stream cut mid-frame) gets an `E` reply and ends the process with an error; a bad
@@ -297,11 +297,15 @@ impl Gym {
             }
         };
         self.sim_detector_seed = detector_seed;
-        if let Some(GoalSource::Random(random)) = &mut self.own {
-            **random = RandomGoals::new(RandomConfig {
-                seed: episode_seed.unwrap_or(self.config.daemon.random.seed),
-                ..self.config.daemon.random.clone()
-            });
+        match &mut self.own {
+            Some(GoalSource::Random(random)) => {
+                **random = RandomGoals::new(RandomConfig {
+                    seed: episode_seed.unwrap_or(self.config.daemon.random.seed),
+                    ..self.config.daemon.random.clone()
+                });
+            }
+            Some(GoalSource::Onnx(onnx)) => onnx.reseed(episode_seed.unwrap_or(self.config.daemon.onnx.seed)),
+            _ => {}
         }
         let map = SemanticMap::new(self.config.map.clone()).map_err(|e| anyhow::anyhow!("in [map]: {e}"))?;
         let start = sim.robot().pose();
@@ -438,6 +442,10 @@ impl Episode {
             "plan_error": plan_error,
             "goal_xy_m": self.nav.goals.last().map(|g| [g.goal.x_m, g.goal.y_m]),
             "pose": [pose.x_m, pose.y_m, pose.yaw_rad],
+            // The window this reply's maps cover (map frame): the next goal (u, v) is
+            // window_min + (u, v) * window_side.
+            "window_min_xy_m": self.maps.window_min_xy_m,
+            "window_side_m": self.maps.cell_m * self.maps.k as f64,
             "explored_m2": self.map.explored_m2(),
             "total_disagreement": self.map.total_disagreement(),
             "objects": self.map.stats().objects,

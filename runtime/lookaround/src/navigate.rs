@@ -15,13 +15,54 @@ use lcm_types::lookaround::Goal;
 use lookaround_map::{CELL_FREE, CELL_OCCUPIED, ExploredView, SemanticMap, TopDownMaps};
 use lookaround_plan::{Cell, FrontierConfig, Grid, Planner, Point2, Pose2, RandomGoals};
 use lookaround_policy::{OnnxPolicy, PolicyInput};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::Deserialize;
 
 use crate::daemon::{DaemonConfig, PolicyKind};
+
+/// How the network's goals are taken (`[daemon.onnx]`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OnnxConfig {
+    /// Draw each goal from the policy's Gaussian, as in training (PPO's policy is the Gaussian), instead of
+    /// taking its mean. The mean of an untrained or undecided policy is the window's middle, which with
+    /// `[map.topdown] window_follows_agent` is where the robot already is. Needs a model with the
+    /// `goal_logit_std` output.
+    pub sample: bool,
+    /// Seed of the draws; the same seed and maps give the same goals.
+    pub seed: u64,
+}
+
+impl Default for OnnxConfig {
+    fn default() -> Self {
+        Self {
+            sample: true,
+            seed: 0,
+        }
+    }
+}
+
+/// The network and how its goals are taken.
+#[derive(Debug)]
+pub struct OnnxGoals {
+    policy: OnnxPolicy,
+    sample: bool,
+    rng: ChaCha8Rng,
+}
+
+impl OnnxGoals {
+    /// Draws from `seed` from now on (`lookaround gym` gives every episode its seed).
+    pub fn reseed(&mut self, seed: u64) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+    }
+}
 
 /// Where the long-term goals come from: `[daemon] policy` of `lookaround run`, `--policy` of `lookaround gym`.
 pub enum GoalSource {
     /// The exported policy network on the map's top-down input.
-    Onnx(Box<OnnxPolicy>),
+    Onnx(Box<OnnxGoals>),
     /// A random reachable goal.
     Random(Box<RandomGoals>),
     /// The nearest frontier not near a goal already reached.
@@ -39,7 +80,20 @@ impl GoalSource {
     /// the map's `k`) here, so a wrong model is an error at start.
     pub fn open(kind: PolicyKind, config: &DaemonConfig, k: usize) -> anyhow::Result<Self> {
         Ok(match kind {
-            PolicyKind::Onnx => GoalSource::Onnx(Box::new(OnnxPolicy::load(&config.model_path, k)?)),
+            PolicyKind::Onnx => {
+                let policy = OnnxPolicy::load(&config.model_path, k)?;
+                anyhow::ensure!(
+                    !config.onnx.sample || policy.has_logit_std(),
+                    "policy model {} has no goal_logit_std output to sample goals from: export it again \
+                     (python -m lookaround_models.export_policy) or set [daemon.onnx] sample = false",
+                    config.model_path.display()
+                );
+                GoalSource::Onnx(Box::new(OnnxGoals {
+                    policy,
+                    sample: config.onnx.sample,
+                    rng: ChaCha8Rng::seed_from_u64(config.onnx.seed),
+                }))
+            }
             PolicyKind::Random => GoalSource::Random(Box::new(RandomGoals::new(config.random.clone()))),
             PolicyKind::Frontier => GoalSource::Frontier(config.frontier.clone()),
         })
@@ -78,15 +132,22 @@ impl GoalSource {
                 None,
             ),
             GoalSource::Random(random) => (random.next_goal(planner, start)?, None),
-            GoalSource::Onnx(policy) => {
+            GoalSource::Onnx(onnx) => {
                 let maps = map.topdown();
                 let started = Instant::now();
-                let g = policy.goal(&PolicyInput {
+                let out = onnx.policy.run(&PolicyInput {
                     disagreement: &maps.disagreement,
                     explored: &maps.explored,
                     yaw_rad: maps.agent_yaw_rad,
                 })?;
-                (window_goal(&maps, g.u, g.v), Some(started.elapsed()))
+                let elapsed = started.elapsed();
+                let g = if onnx.sample {
+                    let normal = [onnx.rng.sample(StandardNormal), onnx.rng.sample(StandardNormal)];
+                    out.sampled(normal).unwrap_or(out.goal)
+                } else {
+                    out.goal
+                };
+                (window_goal(&maps, g.u, g.v), Some(elapsed))
             }
         })
     }

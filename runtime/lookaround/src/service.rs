@@ -142,7 +142,10 @@ impl ReloadReport {
 /// Whether a changed key may be applied to the running daemon.
 pub fn reloadable(key: &str) -> bool {
     let in_table = |table: &str| key == table || key.starts_with(&format!("{table}."));
-    (in_table("daemon") && !in_table("daemon.policy") && !in_table("daemon.model_path"))
+    (in_table("daemon")
+        && !in_table("daemon.policy")
+        && !in_table("daemon.model_path")
+        && !in_table("daemon.onnx"))
         || in_table("queue.keyframe")
 }
 

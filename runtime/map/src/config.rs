@@ -158,7 +158,7 @@ impl Default for TopDownConfig {
         Self {
             k: 128,
             window_size_m: 25.6,
-            window_follows_agent: false,
+            window_follows_agent: true,
             window_centre_xy_m: [0.0, 0.0],
             extent_m: 51.2,
             objects_per_column: 6,

@@ -1,12 +1,13 @@
 //! Runs an exported policy on inputs from a file, exactly as the daemon's `onnx` policy does, and prints one
-//! goal per case: for the torch–tract parity test (`models/tests/test_parity.py`).
+//! goal per case: for the torch–tract parity test (`models/tests/test_policy_parity.py`).
 //!
 //! ```text
 //! cargo run -p lookaround_policy --example evaluate -- MODEL.onnx K CASES.bin
 //! ```
 //!
 //! `CASES.bin` holds cases back to back, each an `f64` yaw (radians) then `f32` × 2K² (H then M, row-major),
-//! little-endian. Output: per case a line `u v orientation_bin` (u, v printed with 9 significant digits).
+//! little-endian. Output: per case a line `u v orientation_bin std_u std_v` (the goal, and the Gaussian's
+//! standard deviation in logit space, NaN for a model without it; 9 significant digits).
 
 use std::path::PathBuf;
 
@@ -36,12 +37,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
             .collect();
         let (disagreement, explored) = values.split_at(k * k);
-        let goal = policy.goal(&PolicyInput {
+        let out = policy.run(&PolicyInput {
             disagreement,
             explored,
             yaw_rad,
         })?;
-        println!("{:.9e} {:.9e} {}", goal.u, goal.v, orientation_bin(yaw_rad));
+        let std = out.logit_std.unwrap_or([f32::NAN; 2]);
+        println!(
+            "{:.9e} {:.9e} {} {:.9e} {:.9e}",
+            out.goal.u,
+            out.goal.v,
+            orientation_bin(yaw_rad),
+            std[0],
+            std[1]
+        );
     }
     Ok(())
 }

@@ -1,7 +1,9 @@
 //! The learned exploration policy: an exported ONNX network run with tract.
 //!
 //! For: turning the policy's inputs — the disagreement map H and the explored map M (K×K each, in
-//! [0, 1]) and the agent's yaw — into a long-term goal in [0, 1]² of the policy's map window. The
+//! [0, 1]) and the agent's yaw — into a long-term goal in [0, 1]² of the policy's map window: the
+//! network's deterministic goal and, when the model exports it, the spread of the Gaussian it was trained
+//! as, so a caller can sample the goal as training did ([`PolicyOutput::sampled`]). The
 //! network's interface is fixed by `models/lookaround_models/policy_net.py` and checked when a model is
 //! loaded, so a model of the wrong shape is a clear error at start, not a wrong goal at run time. Not for:
 //! building the maps (`lookaround_map`), choosing goals without a network (random and frontier live in
@@ -21,6 +23,11 @@ pub const ORIENTATION_BINS: usize = 72;
 pub const INPUT_MAPS: &str = "maps";
 pub const INPUT_ORIENTATION: &str = "orientation_bin";
 pub const OUTPUT_GOAL: &str = "goal";
+/// The optional output with the Gaussian's standard deviation in logit space, f32 [1, 2].
+pub const OUTPUT_LOGIT_STD: &str = "goal_logit_std";
+/// Sampled goals are kept within this many logits of the window's middle, as in training
+/// (`LOGIT_BOUND` of `models/lookaround_models/gym_env.py`).
+pub const LOGIT_BOUND: f64 = 10.0;
 
 /// What is wrong with a policy model, or with an input given to it.
 #[derive(Debug, thiserror::Error)]
@@ -29,7 +36,8 @@ pub enum PolicyError {
     Load { path: PathBuf, message: String },
     #[error(
         "policy model {path} does not fit the daemon: {what}; expected inputs {INPUT_MAPS}: f32 [1, 2, {k}, {k}] \
-         and {INPUT_ORIENTATION}: i64 [1], output {OUTPUT_GOAL}: f32 [1, 2] (found {found})"
+         and {INPUT_ORIENTATION}: i64 [1], first output {OUTPUT_GOAL}: f32 [1, 2], optional output \
+         {OUTPUT_LOGIT_STD}: f32 [1, 2] (found {found})"
     )]
     Interface {
         path: PathBuf,
@@ -61,6 +69,32 @@ pub struct WindowGoal {
     pub v: f32,
 }
 
+/// One run of the network.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PolicyOutput {
+    /// The deterministic goal, `sigmoid(mean)`.
+    pub goal: WindowGoal,
+    /// The Gaussian's standard deviation over the pre-sigmoid goal, if the model exports it.
+    pub logit_std: Option<[f32; 2]>,
+}
+
+impl PolicyOutput {
+    /// The goal drawn from the policy's Gaussian, `sigmoid(logit(goal) + std · normal)` per axis, given two
+    /// standard normal draws; `None` for a model without [`OUTPUT_LOGIT_STD`].
+    pub fn sampled(&self, normal: [f64; 2]) -> Option<WindowGoal> {
+        let std = self.logit_std?;
+        let draw = |g: f32, s: f32, n: f64| {
+            let g = f64::from(g).clamp(1e-6, 1.0 - 1e-6);
+            let logit = ((g / (1.0 - g)).ln() + f64::from(s) * n).clamp(-LOGIT_BOUND, LOGIT_BOUND);
+            (1.0 / (1.0 + (-logit).exp())) as f32
+        };
+        Some(WindowGoal {
+            u: draw(self.goal.u, std[0], normal[0]),
+            v: draw(self.goal.v, std[1], normal[1]),
+        })
+    }
+}
+
 /// The embedding bin of a yaw: `floor((yaw mod 2π) / 5°)`.
 pub fn orientation_bin(yaw_rad: f64) -> i64 {
     let turn = yaw_rad.rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU;
@@ -78,6 +112,8 @@ pub struct OnnxPolicy {
     path: PathBuf,
     k: usize,
     model: Arc<TypedRunnableModel>,
+    /// Index of the [`OUTPUT_LOGIT_STD`] output, if the model has it.
+    logit_std_output: Option<usize>,
     /// H then M, K×K each: the `maps` input's data, reused between decisions.
     maps: Vec<f32>,
 }
@@ -91,7 +127,7 @@ impl OnnxPolicy {
         };
         let model = onnx().model_for_path(path).map_err(load_err)?;
         let typed = model.into_typed().map_err(load_err)?;
-        check_interface(&typed, path, k)?;
+        let logit_std_output = check_interface(&typed, path, k)?;
         let model = typed
             .into_optimized()
             .and_then(|m| m.into_runnable())
@@ -100,6 +136,7 @@ impl OnnxPolicy {
             path: path.to_owned(),
             k,
             model,
+            logit_std_output,
             maps: vec![0.0; 2 * k * k],
         })
     }
@@ -109,8 +146,18 @@ impl OnnxPolicy {
         self.k
     }
 
-    /// Runs the network once. Inputs outside [0, 1] or non-finite are an error, not clamped.
+    /// Whether the model exports [`OUTPUT_LOGIT_STD`], so its goals can be sampled.
+    pub fn has_logit_std(&self) -> bool {
+        self.logit_std_output.is_some()
+    }
+
+    /// The deterministic goal of one run (see [`OnnxPolicy::run`]).
     pub fn goal(&mut self, input: &PolicyInput<'_>) -> Result<WindowGoal, PolicyError> {
+        Ok(self.run(input)?.goal)
+    }
+
+    /// Runs the network once. Inputs outside [0, 1] or non-finite are an error, not clamped.
+    pub fn run(&mut self, input: &PolicyInput<'_>) -> Result<PolicyOutput, PolicyError> {
         let cells = self.k * self.k;
         for (name, plane) in [("disagreement", input.disagreement), ("explored", input.explored)] {
             if plane.len() != cells {
@@ -140,17 +187,31 @@ impl OnnxPolicy {
             .model
             .run(tvec!(maps.into(), orientation.into()))
             .map_err(run_err)?;
-        let goal = outputs.first().ok_or_else(|| run_err(anyhow_msg("no outputs")))?;
-        let goal = goal.to_plain_array_view::<f32>().map_err(run_err)?;
-        match goal.as_slice().unwrap_or(&[]) {
-            [u, v] if u.is_finite() && v.is_finite() => Ok(WindowGoal {
-                u: u.clamp(0.0, 1.0),
-                v: v.clamp(0.0, 1.0),
-            }),
-            other => Err(run_err(anyhow_msg(&format!(
-                "goal output {other:?} is not two finite numbers"
-            )))),
-        }
+        // Output `i` as two finite numbers (non-negative if `non_negative`), or a run error naming it.
+        let pair = |i: usize, name: &str, non_negative: bool| -> Result<[f32; 2], PolicyError> {
+            let t = outputs
+                .get(i)
+                .ok_or_else(|| run_err(anyhow_msg(&format!("no {name} output"))))?;
+            let t = t.to_plain_array_view::<f32>().map_err(run_err)?;
+            let ok = |x: f32| x.is_finite() && (!non_negative || x >= 0.0);
+            match t.as_slice().unwrap_or(&[]) {
+                &[a, b] if ok(a) && ok(b) => Ok([a, b]),
+                other => Err(run_err(anyhow_msg(&format!(
+                    "{name} output {other:?} is not two finite numbers{}",
+                    if non_negative { " >= 0" } else { "" }
+                )))),
+            }
+        };
+        let [u, v] = pair(0, OUTPUT_GOAL, false)?;
+        let goal = WindowGoal {
+            u: u.clamp(0.0, 1.0),
+            v: v.clamp(0.0, 1.0),
+        };
+        let logit_std = self
+            .logit_std_output
+            .map(|i| pair(i, OUTPUT_LOGIT_STD, true))
+            .transpose()?;
+        Ok(PolicyOutput { goal, logit_std })
     }
 }
 
@@ -177,7 +238,8 @@ fn describe(
         .join(", ")
 }
 
-fn check_interface(model: &TypedModel, path: &Path, k: usize) -> Result<(), PolicyError> {
+/// Checks the interface; the index of the optional [`OUTPUT_LOGIT_STD`] output.
+fn check_interface(model: &TypedModel, path: &Path, k: usize) -> Result<Option<usize>, PolicyError> {
     let inputs = model
         .input_outlets()
         .map(<[OutletId]>::to_vec)
@@ -219,20 +281,28 @@ fn check_interface(model: &TypedModel, path: &Path, k: usize) -> Result<(), Poli
     if inputs.len() != 2 {
         return fail(format!("{} inputs, expected 2", inputs.len()));
     }
-    let goal = outputs.first().map(|o| {
-        (
-            model.outlet_label(*o).unwrap_or(&model.node(o.node).name),
-            model.output_fact(0),
-        )
-    });
-    match goal {
-        Some((_, Ok(f))) if f.datum_type == f32::datum_type() && shape_is(f, &[1, 2]) => Ok(()),
-        _ => fail(format!("first output is not {OUTPUT_GOAL}: f32 [1, 2]")),
+    let output_name = |o: &OutletId| {
+        model
+            .outlet_label(*o)
+            .unwrap_or(&model.node(o.node).name)
+            .to_owned()
+    };
+    match outputs.first().map(|_| model.output_fact(0)) {
+        Some(Ok(f)) if f.datum_type == f32::datum_type() && shape_is(f, &[1, 2]) => {}
+        _ => return fail(format!("first output is not {OUTPUT_GOAL}: f32 [1, 2]")),
+    }
+    let Some(i) = outputs.iter().position(|o| output_name(o) == OUTPUT_LOGIT_STD) else {
+        return Ok(None);
+    };
+    match model.output_fact(i) {
+        Ok(f) if f.datum_type == f32::datum_type() && shape_is(f, &[1, 2]) => Ok(Some(i)),
+        _ => fail(format!("output {OUTPUT_LOGIT_STD} is not f32 [1, 2]")),
     }
 }
 
 #[cfg(test)]
 mod tests {
+    #![allow(clippy::unwrap_used)] // reason: tests fail loudly on purpose
     use super::*;
 
     #[test]
@@ -243,5 +313,27 @@ mod tests {
         assert_eq!(orientation_bin(-0.1_f64.to_radians()), 71);
         assert_eq!(orientation_bin(726.0_f64.to_radians()), 1);
         assert_eq!(orientation_bin(f64::NAN), 0);
+    }
+
+    #[test]
+    fn sampled_goals_move_in_logit_space_and_stay_in_the_window() {
+        let out = |std| PolicyOutput {
+            goal: WindowGoal { u: 0.5, v: 0.25 },
+            logit_std: std,
+        };
+        assert_eq!(out(None).sampled([1.0, 1.0]), None);
+        assert_eq!(
+            out(Some([1.0, 1.0])).sampled([0.0, 0.0]),
+            Some(WindowGoal { u: 0.5, v: 0.25 })
+        );
+        let g = out(Some([1.0, 2.0])).sampled([1.0, -1.0]).unwrap();
+        let sigmoid = |x: f64| (1.0 / (1.0 + (-x).exp())) as f32;
+        assert!((g.u - sigmoid(1.0)).abs() < 1e-6, "{g:?}");
+        assert!((g.v - sigmoid((1.0_f64 / 3.0).ln() - 2.0)).abs() < 1e-6, "{g:?}");
+        let far = out(Some([1.0, 1.0])).sampled([1e9, -1e9]).unwrap();
+        assert!(
+            far.u < 1.0 && far.u > 0.99 && far.v > 0.0 && far.v < 0.01,
+            "{far:?}"
+        );
     }
 }
