@@ -38,6 +38,43 @@ def export(net: PolicyNet, out: Path) -> None:
         )
 
 
+WEIGHTS_NOT_EXPORTED = ("critic.bias", "actor_log_std")
+"""State-dict entries an export does not carry by name: the critic's bias (folded into a constant) and the
+log std (exported as ``goal_logit_std``, its exponential)."""
+
+
+def load_weights(net: PolicyNet, path: Path) -> None:
+    """Loads a ``PolicyNet`` state_dict (``.pt``) or the weights of an exported policy (``.onnx``) into
+    ``net``. From ONNX every weight comes by name but ``WEIGHTS_NOT_EXPORTED``: the log std is read back from
+    ``goal_logit_std`` and the critic's bias is left as ``net`` has it; a weight missing from the file, or of
+    another shape, is an error that names it."""
+    path = Path(path)
+    if path.suffix != ".onnx":
+        net.load_state_dict(torch.load(path, map_location="cpu"))
+        return
+    import onnx
+    from onnx import numpy_helper
+
+    stored = {i.name: numpy_helper.to_array(i) for i in onnx.load(str(path)).graph.initializer}
+    state = net.state_dict()
+    for name, tensor in state.items():
+        if name in WEIGHTS_NOT_EXPORTED:
+            continue
+        if name not in stored:
+            raise ValueError(
+                f"{path}: no weight {name!r}: not an export of this network, or an untrained one (the"
+                " exporter merges equal constants such as zero biases; start from its .pt)"
+            )
+        if tuple(stored[name].shape) != tuple(tensor.shape):
+            raise ValueError(
+                f"{path}: weight {name!r} is {list(stored[name].shape)}, expected {list(tensor.shape)}"
+            )
+        state[name] = torch.from_numpy(stored[name].copy())
+    if "goal_logit_std" in stored:
+        state["actor_log_std"] = torch.from_numpy(stored["goal_logit_std"].reshape(2).copy()).log()
+    net.load_state_dict(state)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -45,12 +82,16 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True, help="ONNX file to write")
     parser.add_argument("--seed", type=int, default=0, help="seed of the initial weights")
     parser.add_argument("--map-size", type=int, default=128, help="K, the side of the map inputs")
-    parser.add_argument("--checkpoint", type=Path, help="a state_dict saved by training; untrained if absent")
+    parser.add_argument(
+        "--checkpoint",
+        type=Path,
+        help="a state_dict saved by training (or an ONNX export); untrained if absent",
+    )
     args = parser.parse_args()
     torch.manual_seed(args.seed)
     net = PolicyNet(PolicyNetConfig(map_size=args.map_size))
     if args.checkpoint:
-        net.load_state_dict(torch.load(args.checkpoint, map_location="cpu"))
+        load_weights(net, args.checkpoint)
     export(net, args.out)
     print(f"wrote {args.out} ({args.out.stat().st_size} bytes, K = {args.map_size})")
 

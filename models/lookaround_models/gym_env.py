@@ -4,10 +4,13 @@ process, one policy decision per step.
 A step is what the daemon does when it replans: the goal is planned to, the simulated robot follows the path
 while every frame is fused into the map, and the step ends when the daemon would ask its policy again (after
 N_replanning = 40 steps, on goal reached, on a blocked path, or one step after a failed plan). Episodes are
-300 simulator steps on the training scenes; the end of an episode is a time limit (``truncated``).
+300 simulator steps on the training scenes; the end of an episode is a time limit (``truncated``), or with
+``episode_end="terminal"`` the task's end (``terminated``: nothing comes after it to bootstrap from).
 
 Observation (the policy's input, ``runtime/policy/README.md``): ``maps`` float32 [2, K, K] (the
-disagreement map H, the explored map M with the agent drawn in) and ``orientation_bin`` in 0..72.
+disagreement map H, the explored map M with the agent drawn in) and ``orientation_bin`` in 0..72; and, for a
+critic only (the daemon's policy has no such input), ``time_left`` float32 [1]: the fraction of the episode's
+simulator steps still to come.
 Action: the goal in [0, 1]^2 of the policy window (``LookaroundEnv``), or for PPO its pre-sigmoid logits
 (``action="logit"``: the network's Gaussian lives there; the sigmoid is applied here).
 
@@ -145,7 +148,12 @@ class GymProcess:
         planes = np.frombuffer(frame, dtype="<f4", offset=head + info_len)
         if planes.size != 2 * self.k * self.k:
             raise GymError(f"reply carries {planes.size} map cells, expected 2 x {self.k}^2")
-        obs = {"maps": planes.reshape(2, self.k, self.k).copy(), "orientation_bin": np.int64(orientation_bin)}
+        time_left = max(0.0, 1.0 - info["sim_steps"] / self.episode_steps)
+        obs = {
+            "maps": planes.reshape(2, self.k, self.k).copy(),
+            "orientation_bin": np.int64(orientation_bin),
+            "time_left": np.array([time_left], dtype=np.float32),
+        }
         return obs, reward, bool(done), info
 
     def close(self) -> None:
@@ -181,18 +189,22 @@ class LookaroundEnv(gym.Env):
         binary: Path | None = None,
         config: Path | None = None,
         episode_steps: int = 300,
+        episode_end: str = "truncated",
     ):
         if split not in SPLITS:
             raise ValueError(f"unknown split {split!r}: expected one of {', '.join(SPLITS)}")
         if action not in ("unit", "logit"):
             raise ValueError(f"unknown action {action!r}: expected unit or logit")
-        self.split, self.action_kind = split, action
+        if episode_end not in ("truncated", "terminal"):
+            raise ValueError(f"unknown episode_end {episode_end!r}: expected truncated or terminal")
+        self.split, self.action_kind, self.episode_end = split, action, episode_end
         self.gym = GymProcess(reward, binary=binary, config=config, episode_steps=episode_steps)
         k = self.gym.k
         self.observation_space = spaces.Dict(
             {
                 "maps": spaces.Box(0.0, 1.0, shape=(2, k, k), dtype=np.float32),
                 "orientation_bin": spaces.Discrete(ORIENTATION_BINS),
+                "time_left": spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32),
             }
         )
         # SB3 wants finite bounds; sigmoid(+-LOGIT_BOUND) is within 5e-5 of the window's edges.
@@ -226,7 +238,8 @@ class LookaroundEnv(gym.Env):
 
     def step_recv(self):
         obs, reward, done, info = self.gym.recv()
-        return obs, reward, False, done, info
+        terminal = self.episode_end == "terminal"
+        return obs, reward, done and terminal, done and not terminal, info
 
     def step(self, action: np.ndarray):
         self.step_send(action)

@@ -99,9 +99,14 @@ class PolicyNet(nn.Module):
             nn.init.orthogonal_(module.weight, gain=gain)
             nn.init.zeros_(module.bias)
 
+    def features(self, maps: torch.Tensor, orientation_bin: torch.Tensor) -> torch.Tensor:
+        """The trunk's output (``hidden`` wide) that the actor and the critic read."""
+        encoded = self.encoder(maps).flatten(1)
+        return self.trunk(torch.cat([encoded, self.orientation(orientation_bin)], dim=1))
+
     def _run(self, maps: torch.Tensor, orientation_bin: torch.Tensor):
         """The Gaussian's (bounded) mean over the pre-squash goal, and the value."""
-        h = self.trunk(torch.cat([self.encoder(maps).flatten(1), self.orientation(orientation_bin)], dim=1))
+        h = self.features(maps, orientation_bin)
         bound = self.config.mean_bound
         return bound * torch.tanh(self.actor_mean(h) / bound), self.critic(h)
 

@@ -32,9 +32,9 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from lookaround_models.cli import dataclass_parser
-from lookaround_models.export_policy import export
+from lookaround_models.export_policy import export, load_weights
 from lookaround_models.gym_env import REWARDS, LookaroundVecEnv
-from lookaround_models.sb3_policy import PaperPolicy
+from lookaround_models.sb3_policy import CRITICS, PaperPolicy
 
 
 @dataclass
@@ -81,9 +81,17 @@ class Args:
     """If above 0, stop an update's epochs once the approximate KL from the rollout's policy exceeds 1.5 x
     this (SB3's ``target_kl``; the paper has none)."""
     value_warmup_decisions: int = 0
-    """For this many decisions only the critic's head learns; the encoder, trunk and actor stay as
-    ``--init-from`` left them, so the value loss of an untrained critic does not undo a warm start through
-    the trunk the actor shares."""
+    """For this many decisions only the critic learns (its head, or all of a timed one); the encoder, trunk
+    and actor stay as ``--init-from`` left them, so the value loss of an untrained critic does not undo a
+    warm start through the trunk the actor shares."""
+    critic: str = "shared"
+    """The critic: ``shared`` (the network's own value head on the trunk the actor reads, the paper's) or
+    ``timed`` (a copy of the encoder and trunk of its own, from ``--init-from`` too, whose head also reads
+    the fraction of the episode left; ``sb3_policy``)."""
+    episode_end: str = "truncated"
+    """``truncated``: the 300-step end is a time limit and PPO bootstraps past it from the critic;
+    ``terminal``: it is the task's end (the return is what the episode collects), as a critic that knows
+    the time left can represent."""
     normalize_reward: bool = True
     """Divide rewards by a running standard deviation of the discounted return (SB3 ``VecNormalize``, not
     the observations). Without it the critic's targets (~reward / (1 - gamma), hundreds) grow the trunk the
@@ -102,8 +110,9 @@ class Args:
     resume: str = ""
     """A checkpoint zip to continue from (its step count and optimiser state carry on)."""
     init_from: str = ""
-    """A ``PolicyNet`` state_dict to start from instead of the initialisation (``imitate fit`` writes one:
-    the frontier policy imitated); the Gaussian's log std is set to ``--log-std-init`` all the same."""
+    """A ``PolicyNet`` state_dict (``.pt``) or exported policy (``.onnx``) to start from instead of the
+    initialisation (``models/policies/imitation.onnx``: the frontier policy imitated, ``imitate fit``); the
+    Gaussian's log std is set to ``--log-std-init`` all the same."""
     torch_threads: int = 0
     """Torch's intra-op threads; 0: the cores this process may run on (rollouts and updates alternate)."""
 
@@ -114,6 +123,10 @@ def parse_args(argv: list[str] | None = None) -> Args:
     args = Args(**vars(parser.parse_args(argv)))
     if args.reward not in REWARDS:
         parser.error(f"--reward {args.reward}: expected one of {', '.join(REWARDS)}")
+    if args.critic not in CRITICS:
+        parser.error(f"--critic {args.critic}: expected one of {', '.join(CRITICS)}")
+    if args.episode_end not in ("truncated", "terminal"):
+        parser.error(f"--episode-end {args.episode_end}: expected truncated or terminal")
     if args.init_from and args.resume:
         parser.error("--init-from and --resume exclude each other (a checkpoint carries its own weights)")
     return args
@@ -150,7 +163,8 @@ class EpisodeStats(BaseCallback):
 
 
 class ValueWarmup(BaseCallback):
-    """Freezes everything but the critic's head until ``decisions`` decisions were taken."""
+    """Freezes the actor's network until ``decisions`` decisions were taken: only the critic learns (the
+    shared critic's head, or all of the timed critic)."""
 
     def __init__(self, decisions: int):
         super().__init__()
@@ -206,6 +220,7 @@ def main(argv: list[str] | None = None) -> None:
         binary=Path(args.binary) if args.binary else None,
         config=Path(args.config) if args.config else None,
         episode_steps=args.episode_steps,
+        episode_end=args.episode_end,
     )
     venv.seed(args.seed)
     # The monitor sees the true rewards (episode returns, the CSV); PPO sees the normalised ones.
@@ -240,16 +255,19 @@ def main(argv: list[str] | None = None) -> None:
             target_kl=args.target_kl or None,
             seed=args.seed,
             policy_kwargs={
-                "net_config": {"mean_bound": args.mean_bound, "log_std_init": args.log_std_init}
+                "net_config": {"mean_bound": args.mean_bound, "log_std_init": args.log_std_init},
+                "critic": args.critic,
             },
             device="cpu",
             verbose=0,
         )
     if args.init_from:
         net = model.policy.net
-        net.load_state_dict(torch.load(args.init_from, map_location="cpu"))
+        load_weights(net, Path(args.init_from))
         with torch.no_grad():
             net.actor_log_std.fill_(args.log_std_init)
+        if model.policy.timed_critic is not None:
+            model.policy.timed_critic.body.load_state_dict(net.state_dict())
         print(f"train: weights from {args.init_from}, log std {args.log_std_init}", flush=True)
     # A resumed run logs beside the first (SB3's CSV writer starts its file anew).
     log_dir = out / f"resume-{model.num_timesteps}" if args.resume else out

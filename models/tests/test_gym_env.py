@@ -36,6 +36,7 @@ def test_reset_and_step_follow_the_contract(lookaround_bin, small_config):
         assert side == pytest.approx(25.6)
         assert maps[1, int((y - y0) / 0.2), int((x - x0) / 0.2)] == 1.0
         assert info["sim_steps"] == 0 and info["scene_seed"] == TEST_SCENE
+        assert obs["time_left"].tolist() == [1.0]
         steps, nav_steps, decisions, done = 0, 0, 0, False
         rng = np.random.default_rng(0)
         while not done:
@@ -48,6 +49,7 @@ def test_reset_and_step_follow_the_contract(lookaround_bin, small_config):
             assert info["decision_steps"] >= 1
             steps += info["decision_steps"]
             assert info["sim_steps"] == steps
+            assert obs["time_left"][0] == pytest.approx(1.0 - steps / 120)
             assert reward == pytest.approx(info["rewards"]["look_around"])
         assert steps == 120 and decisions >= 3
         with pytest.raises(GymError, match="episode is over"):
@@ -57,6 +59,22 @@ def test_reset_and_step_follow_the_contract(lookaround_bin, small_config):
         assert info["sim_steps"] == 0 and info["replans"] == 0
     finally:
         env.close()
+
+
+def test_terminal_episode_end_ends_the_task_instead_of_truncating(lookaround_bin, small_config):
+    env = _env(lookaround_bin, small_config, episode_steps=60, episode_end="terminal")
+    try:
+        env.reset(options={"scene_seed": TEST_SCENE})
+        ends = []
+        while not ends or not ends[-1][0]:
+            obs, _, terminated, truncated, _ = env.step(np.array([0.5, 0.9]))
+            ends.append((terminated, truncated))
+        assert not truncated and all(not t for t, _ in ends[:-1])
+        assert obs["time_left"].tolist() == [0.0]
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="episode_end"):
+        LookaroundEnv("coverage", episode_end="never")
 
 
 def test_rewards_are_the_maps_increments_and_nonzero_where_expected(lookaround_bin, small_config):

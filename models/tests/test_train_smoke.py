@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import onnx
+import pytest
 
 
 def _train(*args):
@@ -71,3 +72,50 @@ def test_train_writes_checkpoint_csv_and_onnx_then_resumes(
     assert "done at decision 24" in log
     rows = list(csv.DictReader((out / "resume-16" / "progress.csv").open()))
     assert int(rows[-1]["time/total_timesteps"]) == 24
+
+
+def test_timed_critic_learns_alone_from_an_exported_start(tmp_path, lookaround_bin, small_config):
+    """``--init-from`` an ONNX export, a timed critic and the warm-up over the whole run: the critic learns,
+    the exported actor is the start's, weight for weight, with the std ``--log-std-init`` sets."""
+    import numpy as np
+    import torch
+    from lookaround_models.export_policy import export, load_weights
+    from lookaround_models.policy_net import PolicyNet
+    from onnx import numpy_helper
+
+    torch.manual_seed(7)
+    start, net = tmp_path / "start.onnx", PolicyNet()
+    with torch.no_grad():  # a trained start: no zero biases (the exporter merges equal constants)
+        for name, param in net.named_parameters():
+            if name.endswith("bias"):
+                param.uniform_(-0.1, 0.1)
+    export(net, start)
+    out = tmp_path / "run"
+    log = _train(
+        *("--reward", "lookaround-entropy", "--binary", str(lookaround_bin), "--config", str(small_config)),
+        *("--episode-steps", "60", "--n-envs", "2", "--n-steps", "4", "--batch-size", "4"),
+        *("--torch-threads", "1", "--seed", "1", "--total-decisions", "16", "--out-dir", str(out)),
+        *("--init-from", str(start), "--log-std-init", "-1.5", "--value-warmup-decisions", "16"),
+        *("--critic", "timed", "--episode-end", "terminal"),
+    )
+    assert "only the critic learns" in log and "done at decision 16" in log
+    rows = list(csv.DictReader((out / "progress.csv").open()))
+    assert float(rows[-1]["train/value_loss"]) > 0
+
+    def weights(path):
+        return {i.name: numpy_helper.to_array(i) for i in onnx.load(str(path)).graph.initializer}
+
+    before, after = weights(start), weights(out / "policy.onnx")
+    actor = [n for n in before if n.split(".")[0] in ("encoder", "orientation", "trunk", "actor_mean")]
+    assert len(actor) == 17
+    for name in actor:
+        np.testing.assert_array_equal(before[name], after[name], err_msg=name)
+    np.testing.assert_allclose(after["goal_logit_std"], np.exp(-1.5), rtol=1e-6)
+    # A file of another network is refused by name.
+    torch.save({"encoder.1.weight": torch.zeros(1)}, tmp_path / "wrong.pt")
+    with pytest.raises(RuntimeError, match="encoder"):
+        load_weights(PolicyNet(), tmp_path / "wrong.pt")
+    net.orientation = torch.nn.Embedding(10, 8)
+    export(net, tmp_path / "bad.onnx")
+    with pytest.raises(ValueError, match=r"orientation\.weight.*expected \[72, 8\]"):
+        load_weights(PolicyNet(), tmp_path / "bad.onnx")
