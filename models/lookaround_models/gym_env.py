@@ -43,6 +43,8 @@ REWARDS = (
     "coverage",
 )
 """Names of ``lookaround gym --reward``: Look Around with each disagreement score, then the baselines."""
+EPISODE_ENDS = ("truncated", "terminal")
+"""How an episode's last step is reported: a time limit, or the task's end."""
 SPLITS = {"train": (0, 1_000_000), "val": (1_000_000, 1_100_000), "test": (1_100_000, 1_200_000)}
 """Scene-seed ranges of the simulator's splits (``lookaround_sim::SceneSplit``)."""
 MAX_REPLY_BYTES = 1 << 28
@@ -195,8 +197,9 @@ class LookaroundEnv(gym.Env):
             raise ValueError(f"unknown split {split!r}: expected one of {', '.join(SPLITS)}")
         if action not in ("unit", "logit"):
             raise ValueError(f"unknown action {action!r}: expected unit or logit")
-        if episode_end not in ("truncated", "terminal"):
-            raise ValueError(f"unknown episode_end {episode_end!r}: expected truncated or terminal")
+        if episode_end not in EPISODE_ENDS:
+            ends = ", ".join(EPISODE_ENDS)
+            raise ValueError(f"unknown episode_end {episode_end!r}: expected one of {ends}")
         self.split, self.action_kind, self.episode_end = split, action, episode_end
         self.gym = GymProcess(reward, binary=binary, config=config, episode_steps=episode_steps)
         k = self.gym.k

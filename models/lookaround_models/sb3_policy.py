@@ -66,12 +66,13 @@ class PaperPolicy(ActorCriticPolicy):
     def _inputs(obs):
         return obs["maps"].float(), obs["orientation_bin"].reshape(-1).long()
 
+    def _timed_value(self, obs, inputs):
+        return self.timed_critic(*inputs, obs["time_left"].float())
+
     def _dist_value(self, obs):
         inputs = self._inputs(obs)
         dist, value = self.net.distribution(*inputs)
-        if self.timed_critic is not None:
-            value = self.timed_critic(*inputs, obs["time_left"].float())
-        return dist, value
+        return dist, value if self.timed_critic is None else self._timed_value(obs, inputs)
 
     def forward(self, obs, deterministic: bool = False):
         dist, value = self._dist_value(obs)
@@ -83,9 +84,8 @@ class PaperPolicy(ActorCriticPolicy):
         return value, dist.log_prob(actions).sum(dim=-1), dist.entropy().sum(dim=-1)
 
     def predict_values(self, obs) -> torch.Tensor:
-        if self.timed_critic is not None:
-            return self.timed_critic(*self._inputs(obs), obs["time_left"].float())
-        return self.net.value(*self._inputs(obs))
+        inputs = self._inputs(obs)
+        return self.net.value(*inputs) if self.timed_critic is None else self._timed_value(obs, inputs)
 
     def _predict(self, observation, deterministic: bool = False) -> torch.Tensor:
         return self.forward(observation, deterministic)[0]

@@ -33,7 +33,7 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from lookaround_models.cli import dataclass_parser
 from lookaround_models.export_policy import export, load_weights
-from lookaround_models.gym_env import REWARDS, LookaroundVecEnv
+from lookaround_models.gym_env import EPISODE_ENDS, REWARDS, LookaroundVecEnv
 from lookaround_models.sb3_policy import CRITICS, PaperPolicy
 
 
@@ -125,8 +125,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
         parser.error(f"--reward {args.reward}: expected one of {', '.join(REWARDS)}")
     if args.critic not in CRITICS:
         parser.error(f"--critic {args.critic}: expected one of {', '.join(CRITICS)}")
-    if args.episode_end not in ("truncated", "terminal"):
-        parser.error(f"--episode-end {args.episode_end}: expected truncated or terminal")
+    if args.episode_end not in EPISODE_ENDS:
+        parser.error(f"--episode-end {args.episode_end}: expected one of {', '.join(EPISODE_ENDS)}")
     if args.init_from and args.resume:
         parser.error("--init-from and --resume exclude each other (a checkpoint carries its own weights)")
     return args
