@@ -1,6 +1,6 @@
 //! The crate's one error type.
 
-use crate::scene::SceneSplit;
+use crate::split::SeedOutOfSplit;
 
 /// What can go wrong in the simulator.
 #[derive(Debug, thiserror::Error)]
@@ -16,15 +16,8 @@ pub enum SimError {
         allowed: &'static str,
     },
     /// A split index past its end.
-    #[error("scene split {split:?} has {len} seeds; index {index} is past its end")]
-    SeedOutOfSplit {
-        /// The split.
-        split: SceneSplit,
-        /// The index asked for.
-        index: u64,
-        /// Number of seeds in the split.
-        len: u64,
-    },
+    #[error(transparent)]
+    SeedOutOfSplit(#[from] SeedOutOfSplit),
     /// Reading or writing a file failed.
     #[error("i/o on {path}: {reason}")]
     Io {

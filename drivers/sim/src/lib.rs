@@ -24,6 +24,7 @@ pub mod rng;
 pub mod robot;
 pub mod scene;
 pub mod sim;
+pub mod split;
 
 pub use appearance::AppearanceDomain;
 pub use camera::{CameraConfig, CameraPreset, DepthNoiseConfig, Intrinsics};
@@ -33,5 +34,6 @@ pub use error::SimError;
 pub use geometry::Pose2;
 pub use render::{InstancePixels, Renderer, RgbdFrame};
 pub use robot::{Action, OdometryNoiseConfig, PathFollower, RandomWalk, Robot, RobotConfig, StepOutcome};
-pub use scene::{OccupancyGrid, Scene, SceneConfig, SceneSplit};
+pub use scene::{OccupancyGrid, Scene, SceneConfig};
 pub use sim::{Observation, Sim, SimConfig};
+pub use split::{SceneSplit, SeedOutOfSplit};
