@@ -2,7 +2,7 @@
 random goals, whole 300-step episodes on training scenes.
 
     cargo build --release -p lookaround
-    .venv/bin/python tools/bench/gym_steps.py --episodes 5 [--config small.toml]
+    .venv/bin/python models/bench/gym_steps.py --episodes 5 [--config small.toml]
 """
 
 import argparse

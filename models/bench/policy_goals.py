@@ -3,7 +3,7 @@ logits and the goal in [0, 1]^2 of the window) on the first observations of a fe
 deviation, and how much the goal depends on the input (the largest distance between the goals of the
 different observations). A policy whose goal no longer depends on its input has learnt a constant.
 
-    .venv/bin/python tools/bench/policy_goals.py runs/lookaround-entropy-0 [--config models/train_small.toml]
+    .venv/bin/python models/bench/policy_goals.py runs/lookaround-entropy-0 [--config models/train_small.toml]
 """
 
 import argparse
