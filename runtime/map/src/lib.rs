@@ -15,6 +15,7 @@
 //! Thread safety: single writer. Every mutating call takes `&mut self`; the type is `Send` and `Sync`, so readers
 //! may share `&SemanticMap` only while no one writes (put it behind a `Mutex`/`RwLock` to share across threads).
 
+mod bytes;
 mod config;
 mod error;
 mod input;

@@ -2,6 +2,7 @@
 //! vectors (exact running sums for the mean, a reservoir sample for the pairwise scores, a bitmask of hard
 //! classes for the count score).
 
+use crate::bytes::HeapBytes;
 use crate::voxels::NONE;
 
 /// The four disagreement scores of one object.
@@ -88,17 +89,41 @@ impl ObjectPool {
 
     /// Bytes reserved by the pool's allocations.
     pub fn reserved_bytes(&self) -> usize {
-        8 * (self.id.capacity() + self.observations.capacity() + self.stamp.capacity() + self.sums.capacity())
-            + self.class.capacity()
-            + self.dirty.capacity()
-            + 4 * (self.voxel_count.capacity()
-                + self.head.capacity()
-                + self.class_mask.capacity()
-                + self.dirty_list.capacity()
-                + self.samples.capacity()
-                + self.free.capacity())
-            + 2 * self.sample_len.capacity()
-            + size_of::<Scores>() * self.scores.capacity()
+        let Self {
+            classes: _,
+            samples_cap: _,
+            id,
+            class,
+            voxel_count,
+            head,
+            observations,
+            class_mask,
+            scores,
+            dirty,
+            stamp,
+            dirty_list,
+            sums,
+            samples,
+            sample_len,
+            free,
+            next_id: _,
+            rng: _,
+            in_use: _,
+        } = self;
+        id.heap_bytes()
+            + class.heap_bytes()
+            + voxel_count.heap_bytes()
+            + head.heap_bytes()
+            + observations.heap_bytes()
+            + class_mask.heap_bytes()
+            + scores.heap_bytes()
+            + dirty.heap_bytes()
+            + stamp.heap_bytes()
+            + dirty_list.heap_bytes()
+            + sums.heap_bytes()
+            + samples.heap_bytes()
+            + sample_len.heap_bytes()
+            + free.heap_bytes()
     }
 
     /// Records in use.

@@ -1,6 +1,7 @@
 //! World-fixed top-down grids: object columns (for H and Semantic Curiosity) and explored cells (for M and
 //! coverage). Both cover a fixed square allocated once; whatever falls outside is ignored and counted.
 
+use crate::bytes::HeapBytes;
 use crate::lift::floor_i64;
 use crate::voxels::NONE;
 
@@ -69,14 +70,30 @@ impl ColumnGrid {
 
     /// Bytes reserved.
     pub fn reserved_bytes(&self) -> usize {
-        4 * (self.entry_object.capacity()
-            + self.entry_voxels.capacity()
-            + self.class_mask.capacity()
-            + self.h.capacity()
-            + self.dirty_list.capacity())
-            + self.entries.capacity()
-            + 2 * self.explored.capacity()
-            + self.dirty.capacity()
+        let Self {
+            side: _,
+            cell_m: _,
+            min_xy_m: _,
+            per: _,
+            entry_object,
+            entry_voxels,
+            entries,
+            class_mask,
+            explored,
+            h,
+            dirty,
+            dirty_list,
+            multi_class: _,
+            overflow: _,
+        } = self;
+        entry_object.heap_bytes()
+            + entry_voxels.heap_bytes()
+            + entries.heap_bytes()
+            + class_mask.heap_bytes()
+            + explored.heap_bytes()
+            + h.heap_bytes()
+            + dirty.heap_bytes()
+            + dirty_list.heap_bytes()
     }
 
     /// Column holding world point (x, y), if inside the grid.
@@ -192,7 +209,14 @@ impl ExploredGrid {
 
     /// Bytes reserved.
     pub fn reserved_bytes(&self) -> usize {
-        self.state.capacity()
+        let Self {
+            side: _,
+            cell_m: _,
+            min_xy_m: _,
+            state,
+            known: _,
+        } = self;
+        state.heap_bytes()
     }
 
     /// Cell index of world point (x, y), if inside.

@@ -24,6 +24,8 @@ pub const BLOCK_BYTES: usize = BLOCK_VOXELS * VOXEL_BYTES + BLOCK_HEADER_BYTES;
 /// dropped.
 pub const MAX_BLOCK_COORD: i32 = 1 << 24;
 
+use crate::bytes::HeapBytes;
+
 /// Integer block coordinates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct BlockKey(pub [i32; 3]);
@@ -65,7 +67,13 @@ impl BlockIndex {
     }
 
     fn reserved_bytes(&self) -> usize {
-        12 * self.keys.capacity() + 4 * self.slots.capacity()
+        let Self {
+            keys,
+            slots,
+            mask: _,
+            len: _,
+        } = self;
+        keys.heap_bytes() + slots.heap_bytes()
     }
 
     #[inline]
@@ -204,20 +212,38 @@ impl VoxelPool {
 
     /// Bytes actually reserved by the pool's allocations.
     pub fn reserved_bytes(&self) -> usize {
-        self.class.capacity()
-            + 4 * (self.score.capacity()
-                + self.object.capacity()
-                + self.next.capacity()
-                + self.prev.capacity()
-                + self.mark.capacity()
-                + self.queue.capacity()
-                + self.free.capacity())
-            + 12 * self.block_key.capacity()
-            + 8 * self.block_last_seen.capacity()
-            + 2 * self.block_occupied.capacity()
-            + self.block_in_use.capacity()
-            + 16 * self.evict_scratch.capacity()
-            + self.index.reserved_bytes()
+        let Self {
+            class,
+            score,
+            object,
+            next,
+            prev,
+            mark,
+            queue,
+            block_key,
+            block_last_seen,
+            block_occupied,
+            block_in_use,
+            evict_scratch,
+            free,
+            index,
+            cache: _,
+            capacity_blocks: _,
+        } = self;
+        class.heap_bytes()
+            + score.heap_bytes()
+            + object.heap_bytes()
+            + next.heap_bytes()
+            + prev.heap_bytes()
+            + mark.heap_bytes()
+            + queue.heap_bytes()
+            + block_key.heap_bytes()
+            + block_last_seen.heap_bytes()
+            + block_occupied.heap_bytes()
+            + block_in_use.heap_bytes()
+            + evict_scratch.heap_bytes()
+            + free.heap_bytes()
+            + index.reserved_bytes()
     }
 
     /// Bytes a pool of `blocks` blocks reserves (computed, nothing allocated).
@@ -312,6 +338,16 @@ mod tests {
     use proptest::prelude::*;
 
     use super::*;
+
+    #[test]
+    fn the_computed_size_is_what_the_pool_reserves() {
+        for blocks in [1, 16, 100, 627, 3492] {
+            assert_eq!(
+                VoxelPool::new(blocks).reserved_bytes(),
+                VoxelPool::reserved_bytes_for(blocks)
+            );
+        }
+    }
 
     proptest! {
         #![proptest_config(ProptestConfig {

@@ -1,0 +1,331 @@
+//! Fusion of one frame: each detection's points lifted to voxel keys, the max rule per voxel, then the object
+//! update; the frame ends with the score and H refresh.
+
+use std::time::Instant;
+
+use super::{MAX_IMAGE_WIDTH, SemanticMap, TALLY_CAP, score_of};
+use crate::error::MapError;
+use crate::input::{Detection, Frame, MAX_TRANSLATION_M, validate_frame};
+use crate::lift::{Lifter, erode, floor_i64};
+use crate::voxels::{BLOCK_VOXELS, EMPTY, MAX_BLOCK_COORD, NONE, split_key};
+
+/// What one call to [`SemanticMap::fuse`] did and how long each stage took.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FrameStats {
+    /// Detections at or above the score threshold.
+    pub detections_used: usize,
+    /// Mask pixels lifted to voxel keys (after erosion, stride and dropping repeats of the previous key).
+    pub points_lifted: usize,
+    /// Voxels created.
+    pub voxels_created: usize,
+    /// Voxels whose class changed under the max rule.
+    pub class_changes: usize,
+    /// Points dropped (no block could be freed, or beyond the block coordinate range).
+    pub dropped_points: usize,
+    /// Lifting (erosion + back-projection), nanoseconds.
+    pub lift_ns: u64,
+    /// Voxel update (block lookup, allocation, eviction, max rule), nanoseconds.
+    pub voxel_ns: u64,
+    /// Object maintenance (detach, split, union, observation store), nanoseconds.
+    pub objects_ns: u64,
+    /// Explored / occupancy update from the whole depth image, nanoseconds.
+    pub free_space_ns: u64,
+    /// Score refresh and dirty-column H recomputation, nanoseconds.
+    pub topdown_ns: u64,
+}
+
+/// A detection already lifted to world points.
+#[derive(Debug, Clone, Copy)]
+pub struct PointDetection<'a> {
+    /// Detector confidence.
+    pub score: f32,
+    /// Per-class scores, `num_classes` entries.
+    pub class_scores: &'a [f32],
+    /// World points, metres.
+    pub points_world_m: &'a [[f64; 3]],
+}
+
+impl SemanticMap {
+    /// Fuses one frame. On error nothing in the map changed.
+    pub fn fuse(&mut self, frame: &Frame<'_>) -> Result<FrameStats, MapError> {
+        validate_frame(frame, &self.config)?;
+        if frame.depth.width > MAX_IMAGE_WIDTH {
+            return Err(MapError::DepthImage {
+                width: frame.depth.width,
+                height: frame.depth.height,
+                what: format!("expected width <= {MAX_IMAGE_WIDTH}"),
+            });
+        }
+        self.seq += 1;
+        self.stats.frames += 1;
+        self.stats.last_stamp_ns = frame.stamp_ns;
+        if self.agent.is_none() {
+            self.robot_m = frame.world_from_camera.translation.vector;
+        }
+        let lifter = Lifter::new(
+            &frame.world_from_camera,
+            frame.intrinsics,
+            &frame.depth,
+            self.config.depth_min_m,
+            self.config.depth_max_m,
+        );
+        let mut fs = FrameStats::default();
+        for det in frame.detections {
+            self.fuse_detection(det.score, det.class_scores, &mut fs, |map| {
+                map.lift_detection(frame, det, &lifter);
+            });
+        }
+        let t3 = Instant::now();
+        self.update_free_space(frame, &lifter);
+        let t4 = Instant::now();
+        self.refresh();
+        let t5 = Instant::now();
+        fs.free_space_ns = (t4 - t3).as_nanos() as u64;
+        fs.topdown_ns = (t5 - t4).as_nanos() as u64;
+        fs.dropped_points += std::mem::take(&mut self.lift_overflow) as usize;
+        self.stats.dropped_points += fs.dropped_points as u64;
+        Ok(fs)
+    }
+
+    /// Fuses detections given as world points (a depth-free path: point clouds, tests). Each detection counts as
+    /// one observation; the frame counter advances as in [`SemanticMap::fuse`]; free space is not touched.
+    pub fn fuse_points(&mut self, detections: &[PointDetection<'_>]) -> Result<FrameStats, MapError> {
+        if detections.len() > self.config.max_detections {
+            return Err(MapError::TooManyDetections {
+                count: detections.len(),
+                max: self.config.max_detections,
+            });
+        }
+        for (index, det) in detections.iter().enumerate() {
+            crate::input::validate_scores(index, det.score, det.class_scores, self.config.num_classes)?;
+            if det.points_world_m.len() > self.keys.capacity() {
+                return Err(MapError::Mask {
+                    index,
+                    what: format!(
+                        "has {} points, expected at most {}",
+                        det.points_world_m.len(),
+                        self.keys.capacity()
+                    ),
+                });
+            }
+            if let Some(p) = det
+                .points_world_m
+                .iter()
+                .find(|p| !p.iter().all(|c| c.is_finite() && c.abs() <= MAX_TRANSLATION_M))
+            {
+                return Err(MapError::Mask {
+                    index,
+                    what: format!("point {p:?}: expected finite within 1e6 m"),
+                });
+            }
+        }
+        self.seq += 1;
+        self.stats.frames += 1;
+        let mut fs = FrameStats::default();
+        for det in detections {
+            self.fuse_detection(det.score, det.class_scores, &mut fs, |map| {
+                map.keys_of_points(det.points_world_m);
+            });
+        }
+        self.refresh();
+        self.stats.dropped_points += fs.dropped_points as u64;
+        Ok(fs)
+    }
+
+    /// The per-detection step of both fusion paths: skip it under the score threshold, else normalise its vector,
+    /// take its hard class, get its voxel keys from `lift_keys`, apply the max rule, then update the objects.
+    fn fuse_detection(
+        &mut self,
+        score: f32,
+        class_scores: &[f32],
+        fs: &mut FrameStats,
+        lift_keys: impl FnOnce(&mut Self),
+    ) {
+        if score < self.config.score_threshold {
+            return;
+        }
+        fs.detections_used += 1;
+        self.det_seq += 1;
+        let sum: f32 = class_scores.iter().sum();
+        self.vector.clear();
+        self.vector.extend(class_scores.iter().map(|v| v / sum));
+        let hard = self.hard_class();
+        let t0 = Instant::now();
+        lift_keys(self);
+        let t1 = Instant::now();
+        self.update_voxels(hard, fs);
+        self.informative_term();
+        let t2 = Instant::now();
+        self.update_objects(hard);
+        let t3 = Instant::now();
+        fs.points_lifted += self.keys.len();
+        fs.lift_ns += (t1 - t0).as_nanos() as u64;
+        fs.voxel_ns += (t2 - t1).as_nanos() as u64;
+        fs.objects_ns += (t3 - t2).as_nanos() as u64;
+    }
+
+    /// Voxel keys of world points.
+    fn keys_of_points(&mut self, points_world_m: &[[f64; 3]]) {
+        let inv = 1.0 / self.config.voxel_size_m;
+        self.keys.clear();
+        self.keys
+            .extend(points_world_m.iter().map(|p| p.map(|c| (c * inv).floor() as i32)));
+    }
+
+    /// Arg-max over the foreground classes of the current normalised vector.
+    fn hard_class(&self) -> usize {
+        let bg = self.config.background_class;
+        let mut best = if bg == 0 { 1 } else { 0 };
+        for (c, v) in self.vector.iter().enumerate() {
+            if c != bg && *v > self.vector[best] {
+                best = c;
+            }
+        }
+        best
+    }
+
+    fn lift_detection(&mut self, frame: &Frame<'_>, det: &Detection<'_>, lifter: &Lifter) {
+        let d = &frame.depth;
+        let m = &det.mask;
+        let stride = self.config.lift_stride_px as usize;
+        erode(
+            m,
+            d.width,
+            d.height,
+            self.config.erosion_px,
+            stride,
+            &mut self.eroded,
+            &mut self.hpass,
+        );
+        self.keys.clear();
+        let inv = 1.0 / self.config.voxel_size_m;
+        let (w, h) = (m.width as usize, m.height as usize);
+        let mut last = [i32::MIN; 3];
+        for row in (0..h).step_by(stride) {
+            let v = m.y0 + row as u32;
+            let base = lifter.row_base(v);
+            let mask_row = &self.eroded[row * w..(row + 1) * w];
+            let depth_row = &d.depth[v as usize * d.width as usize + m.x0 as usize..][..w];
+            for col in (0..w).step_by(stride) {
+                if mask_row[col] == 0 {
+                    continue;
+                }
+                let Some(p) = lifter.point(&base, m.x0 + col as u32, depth_row[col]) else {
+                    continue;
+                };
+                let key = [
+                    floor_i64(p.x * inv) as i32,
+                    floor_i64(p.y * inv) as i32,
+                    floor_i64(p.z * inv) as i32,
+                ];
+                if key != last {
+                    if self.keys.len() == self.keys.capacity() {
+                        // Odd box sizes can give a few more samples than max_image_pixels / stride²; the scratch
+                        // stays as allocated and the rest is counted as dropped.
+                        self.lift_overflow += 1;
+                        continue;
+                    }
+                    self.keys.push(key);
+                    last = key;
+                }
+            }
+        }
+    }
+
+    fn update_voxels(&mut self, hard: usize, fs: &mut FrameStats) {
+        let score = self.vector[hard];
+        let class = hard as u8;
+        self.touched.clear();
+        self.changed.clear();
+        self.changed_old.clear();
+        self.tally.clear();
+        let voxel_m = self.config.voxel_size_m;
+        for i in 0..self.keys.len() {
+            let key = self.keys[i];
+            let (b, local) = split_key(key);
+            if b.0.iter().any(|c| c.abs() > MAX_BLOCK_COORD) {
+                fs.dropped_points += 1;
+                continue;
+            }
+            let slot = match self.voxels.find_block(b) {
+                Some(s) => s,
+                None => {
+                    if !self.voxels.has_free_block() {
+                        self.evict_batch();
+                    }
+                    match self.voxels.alloc_block(b, self.seq) {
+                        Some(s) => s,
+                        None => {
+                            fs.dropped_points += 1;
+                            continue;
+                        }
+                    }
+                }
+            };
+            self.voxels.block_last_seen[slot as usize] = self.seq;
+            let v = slot * BLOCK_VOXELS as u32 + local as u32;
+            let vi = v as usize;
+            let obj = self.voxels.object[vi];
+            if obj != NONE {
+                if let Some(entry) = self.tally.iter_mut().find(|(o, _)| *o == obj) {
+                    entry.1 += 1;
+                } else if self.tally.len() < TALLY_CAP {
+                    self.tally.push((obj, 1));
+                }
+            }
+            if let Some(col) = self.columns.column_of(
+                (f64::from(key[0]) + 0.5) * voxel_m,
+                (f64::from(key[1]) + 0.5) * voxel_m,
+            ) {
+                self.columns.project_class(col, hard);
+            }
+            let current = self.voxels.class[vi];
+            if current == EMPTY {
+                self.voxels.class[vi] = class;
+                self.voxels.score[vi] = score;
+                self.voxels.block_occupied[slot as usize] += 1;
+                self.voxels_occupied += 1;
+                self.changed.push(v);
+                self.changed_old.push(NONE);
+                fs.voxels_created += 1;
+            } else if score > self.voxels.score[vi] {
+                self.voxels.score[vi] = score;
+                if current != class {
+                    self.voxels.class[vi] = class;
+                    self.changed.push(v);
+                    self.changed_old.push(obj);
+                    fs.class_changes += 1;
+                }
+            }
+            self.touched.push(v);
+        }
+    }
+
+    /// Recomputes dirty object scores, marks their columns, and recomputes dirty columns' H.
+    fn refresh(&mut self) {
+        self.objects.refresh_scores(&mut self.mean);
+        for i in 0..self.objects.dirty_list.len() {
+            let o = self.objects.dirty_list[i];
+            if !self.objects.is_live(o) {
+                continue;
+            }
+            let head = self.objects.head[o as usize];
+            let mut v = head;
+            loop {
+                if let Some(col) = self.column_of_voxel(v) {
+                    self.columns.mark_dirty(col);
+                }
+                v = self.voxels.next[v as usize];
+                if v == head {
+                    break;
+                }
+            }
+        }
+        self.objects.clear_dirty_list();
+        let kind = self.config.score_kind;
+        let objects = &self.objects;
+        self.columns
+            .refresh(|o| score_of(&objects.scores[o as usize], kind));
+        self.stats.column_overflow = self.columns.overflow;
+    }
+}
