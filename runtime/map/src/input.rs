@@ -1,5 +1,9 @@
 //! Plain input data for one frame, and its validation.
 //!
+//! A frame is rejected (an error, nothing changes) only for what makes the frame unusable: its depth image,
+//! depth scale, intrinsics, pose, or too many detections. A malformed detection is left out and counted by
+//! [`DropReason`]; the rest of the frame is fused.
+//!
 //! Frames: the camera frame is the optical frame (x right, y down, z forward); the world frame has z up.
 
 use nalgebra::Isometry3;
@@ -76,6 +80,137 @@ pub struct Frame<'a> {
     pub detections: &'a [Detection<'a>],
 }
 
+/// Why a detection was left out of a frame that was otherwise fused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DropReason {
+    /// The detection score is NaN or infinite (expected a finite number).
+    ScoreNotFinite,
+    /// The class-score vector does not have `num_classes` entries.
+    ClassVectorLength,
+    /// A class score is negative or not finite, or the vector does not have a positive finite sum.
+    ClassScores,
+    /// The message's class id is not the arg-max of its vector, or its score is not that class's entry (counted by
+    /// the daemon's ingest, which sees the message).
+    ClassMismatch,
+    /// The mask box lies outside the frame or its data has the wrong size; for point detections, too many points
+    /// or a point that is not finite within 1e6 m.
+    Geometry,
+    /// The mask's run-length code does not decode (counted by the daemon's ingest).
+    MaskRle,
+}
+
+impl DropReason {
+    /// Every reason, in the order of [`DetectionDrops::counters`].
+    pub const ALL: [DropReason; 6] = [
+        DropReason::ScoreNotFinite,
+        DropReason::ClassVectorLength,
+        DropReason::ClassScores,
+        DropReason::ClassMismatch,
+        DropReason::Geometry,
+        DropReason::MaskRle,
+    ];
+
+    /// snake_case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            DropReason::ScoreNotFinite => "score_not_finite",
+            DropReason::ClassVectorLength => "class_vector_length",
+            DropReason::ClassScores => "class_scores",
+            DropReason::ClassMismatch => "class_mismatch",
+            DropReason::Geometry => "geometry",
+            DropReason::MaskRle => "mask_rle",
+        }
+    }
+
+    /// The STATUS counter name: `dropped_detection_<name>`.
+    pub fn counter(self) -> &'static str {
+        match self {
+            DropReason::ScoreNotFinite => "dropped_detection_score_not_finite",
+            DropReason::ClassVectorLength => "dropped_detection_class_vector_length",
+            DropReason::ClassScores => "dropped_detection_class_scores",
+            DropReason::ClassMismatch => "dropped_detection_class_mismatch",
+            DropReason::Geometry => "dropped_detection_geometry",
+            DropReason::MaskRle => "dropped_detection_mask_rle",
+        }
+    }
+}
+
+/// Detections left out, by reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct DetectionDrops {
+    /// [`DropReason::ScoreNotFinite`].
+    pub score_not_finite: u64,
+    /// [`DropReason::ClassVectorLength`].
+    pub class_vector_length: u64,
+    /// [`DropReason::ClassScores`].
+    pub class_scores: u64,
+    /// [`DropReason::ClassMismatch`].
+    pub class_mismatch: u64,
+    /// [`DropReason::Geometry`].
+    pub geometry: u64,
+    /// [`DropReason::MaskRle`].
+    pub mask_rle: u64,
+}
+
+impl DetectionDrops {
+    fn slot(&mut self, reason: DropReason) -> &mut u64 {
+        match reason {
+            DropReason::ScoreNotFinite => &mut self.score_not_finite,
+            DropReason::ClassVectorLength => &mut self.class_vector_length,
+            DropReason::ClassScores => &mut self.class_scores,
+            DropReason::ClassMismatch => &mut self.class_mismatch,
+            DropReason::Geometry => &mut self.geometry,
+            DropReason::MaskRle => &mut self.mask_rle,
+        }
+    }
+
+    /// Counts one detection left out for `reason`.
+    pub fn count(&mut self, reason: DropReason) {
+        *self.slot(reason) += 1;
+    }
+
+    /// Detections left out for `reason`.
+    pub fn get(&self, reason: DropReason) -> u64 {
+        match reason {
+            DropReason::ScoreNotFinite => self.score_not_finite,
+            DropReason::ClassVectorLength => self.class_vector_length,
+            DropReason::ClassScores => self.class_scores,
+            DropReason::ClassMismatch => self.class_mismatch,
+            DropReason::Geometry => self.geometry,
+            DropReason::MaskRle => self.mask_rle,
+        }
+    }
+
+    /// Detections left out, all reasons.
+    pub fn total(&self) -> u64 {
+        DropReason::ALL.iter().map(|r| self.get(*r)).sum()
+    }
+
+    /// (STATUS counter name, count) for every reason, zeros included.
+    pub fn counters(&self) -> impl Iterator<Item = (&'static str, u64)> + use<> {
+        let drops = *self;
+        DropReason::ALL
+            .into_iter()
+            .map(move |r| (r.counter(), drops.get(r)))
+    }
+}
+
+impl std::ops::AddAssign for DetectionDrops {
+    fn add_assign(&mut self, other: Self) {
+        for r in DropReason::ALL {
+            *self.slot(r) += other.get(r);
+        }
+    }
+}
+
+impl std::ops::Add for DetectionDrops {
+    type Output = Self;
+    fn add(mut self, other: Self) -> Self {
+        self += other;
+        self
+    }
+}
+
 /// Largest translation accepted in a pose, metres (keeps voxel keys far inside `i32`).
 pub const MAX_TRANSLATION_M: f64 = 1.0e6;
 
@@ -103,7 +238,8 @@ pub(crate) fn validate_pose(which: &'static str, pose: &Isometry3<f64>) -> Resul
     Ok(())
 }
 
-/// Checks the whole frame against the config; nothing is touched before this returns Ok.
+/// Checks what makes the frame usable against the config (not its detections: see [`validate_detection`]);
+/// nothing is touched before this returns Ok.
 pub(crate) fn validate_frame(frame: &Frame<'_>, config: &MapConfig) -> Result<(), MapError> {
     let d = &frame.depth;
     let pixels = d.width as usize * d.height as usize;
@@ -153,10 +289,17 @@ pub(crate) fn validate_frame(frame: &Frame<'_>, config: &MapConfig) -> Result<()
             max: config.max_detections,
         });
     }
-    for (index, det) in frame.detections.iter().enumerate() {
-        validate_detection(index, det, d.width, d.height, config.num_classes)?;
-    }
     Ok(())
+}
+
+/// The reason a detection that failed validation is left out.
+pub(crate) fn drop_reason(e: &MapError) -> DropReason {
+    match e {
+        MapError::DetectionScore { .. } => DropReason::ScoreNotFinite,
+        MapError::ClassVectorLength { .. } => DropReason::ClassVectorLength,
+        MapError::ClassScores { .. } => DropReason::ClassScores,
+        _ => DropReason::Geometry,
+    }
 }
 
 pub(crate) fn validate_scores(
@@ -195,7 +338,8 @@ pub(crate) fn validate_scores(
     Ok(())
 }
 
-fn validate_detection(
+/// Checks one detection of a frame already validated.
+pub(crate) fn validate_detection(
     index: usize,
     det: &Detection<'_>,
     width: u32,

@@ -8,7 +8,7 @@
 //!
 //! Memory: everything is allocated in [`SemanticMap::new`] within `budget_bytes` and never grows. One voxel costs
 //! [`VOXEL_BYTES`] = 25 B, one 8×8×8 block [`BLOCK_BYTES`] (512 voxels + header and index entry); one object
-//! record [`object_bytes`]`(C, S)` = 80 + 8·C + 4·C·S bytes (584 B for C = 7 classes and S = 16 samples), plus 4 B
+//! record [`object_bytes`]`(C, S)` = 80 + 8·C + (4·C + 8)·S bytes (712 B for C = 7 classes and S = 16 samples), plus 4 B
 //! of per-object scratch. When the block pool is full the
 //! blocks farthest from the robot are evicted first, then the least recently seen, and the count is kept.
 //!
@@ -28,7 +28,9 @@ mod voxels;
 
 pub use config::{ExploredConfig, MapConfig, RewardConfig, ScoreKind, TopDownConfig};
 pub use error::MapError;
-pub use input::{DepthImage, Detection, Frame, MAX_TRANSLATION_M, MaskView, PinholeIntrinsics};
+pub use input::{
+    DepthImage, Detection, DetectionDrops, DropReason, Frame, MAX_TRANSLATION_M, MaskView, PinholeIntrinsics,
+};
 pub use map::{CELL_FREE, CELL_OCCUPIED, CELL_UNKNOWN, ExploredView};
 pub use map::{
     FrameStats, MAX_IMAGE_WIDTH, MapStats, ObjectDetail, ObjectSummary, PointDetection, RewardMark, Rewards,

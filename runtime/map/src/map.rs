@@ -19,7 +19,7 @@ pub use rewards::{RewardMark, Rewards};
 
 use crate::config::MapConfig;
 use crate::error::MapError;
-use crate::input::validate_pose;
+use crate::input::{DetectionDrops, validate_pose};
 use crate::objects::ObjectPool;
 use crate::topdown::{ColumnGrid, ExploredGrid};
 use crate::voxels::{BLOCK_BYTES, VoxelPool};
@@ -56,6 +56,8 @@ pub struct MapStats {
     pub dropped_points: u64,
     /// Voxels dropped because no object record could be freed.
     pub dropped_voxels: u64,
+    /// Detections left out as malformed, by reason.
+    pub dropped_detections: DetectionDrops,
     /// Object entries that did not fit in their top-down column.
     pub column_overflow: u64,
     /// Bytes reserved by every allocation of the map.
@@ -168,9 +170,13 @@ impl SemanticMap {
     /// Sets the robot base pose (odometry). Drives eviction distance, the agent marker in M and the yaw.
     pub fn update_pose(&mut self, world_from_base: Isometry3<f64>) -> Result<(), MapError> {
         validate_pose("world_from_base", &world_from_base)?;
+        self.set_pose(world_from_base);
+        Ok(())
+    }
+
+    fn set_pose(&mut self, world_from_base: Isometry3<f64>) {
         self.robot_m = world_from_base.translation.vector;
         self.agent = Some(world_from_base);
-        Ok(())
     }
 
     /// Running totals.

@@ -1,6 +1,12 @@
 //! Object records over a pool allocated once: identity, voxel list head, and the bounded store of class-score
 //! vectors (exact running sums for the mean, a reservoir sample for the pairwise scores, a bitmask of hard
 //! classes for the count score).
+//!
+//! A detection counts once per object (the paper's Eq. 1 and 3 average over the predictions assigned to the
+//! object, each once). Every stored sample keeps the id of its detection, so a merge of two stores that both hold
+//! a detection (one mask over two blobs, or the two parts of a split meeting again) counts it once. This is exact
+//! while both stores hold every view they were given (at most `samples_per_object` each, before the reservoir
+//! starts dropping); beyond that, only the duplicates present in both samples are found.
 
 use crate::bytes::HeapBytes;
 use crate::voxels::NONE;
@@ -18,13 +24,14 @@ pub struct Scores {
     pub count: f64,
 }
 
-/// Bytes of one object record besides its vectors: id 8, class 1, voxel count 4, head 4, observations 8, class
+/// Bytes of one object record besides its samples: id 8, class 1, voxel count 4, head 4, observations 8, class
 /// mask 4, sample length 2, cached scores 32, dirty flag 1, stamp 8, free list 4, dirty list 4.
 pub const OBJECT_FIXED_BYTES: usize = 8 + 1 + 4 + 4 + 8 + 4 + 2 + 32 + 1 + 8 + 4 + 4;
 
-/// Bytes of one object record with `classes` entries per vector and `samples` sampled vectors.
+/// Bytes of one object record with `classes` entries per vector and `samples` sampled vectors: the fixed part,
+/// the running sums (8 per class), and per sample its vector (4 per class) and its detection id (8).
 pub fn object_bytes(classes: usize, samples: usize) -> usize {
-    OBJECT_FIXED_BYTES + 8 * classes + 4 * classes * samples
+    OBJECT_FIXED_BYTES + 8 * classes + (4 * classes + 8) * samples
 }
 
 /// The pool of object records.
@@ -54,6 +61,8 @@ pub struct ObjectPool {
     pub dirty_list: Vec<u32>,
     sums: Vec<f64>,
     samples: Vec<f32>,
+    /// The detection id of each stored sample.
+    sample_det: Vec<u64>,
     sample_len: Vec<u16>,
     free: Vec<u32>,
     next_id: u64,
@@ -79,6 +88,7 @@ impl ObjectPool {
             dirty_list: Vec::with_capacity(capacity),
             sums: vec![0.0; capacity * classes],
             samples: vec![0.0; capacity * classes * samples_cap],
+            sample_det: vec![0; capacity * samples_cap],
             sample_len: vec![0; capacity],
             free: (0..capacity as u32).rev().collect(),
             next_id: 1,
@@ -104,6 +114,7 @@ impl ObjectPool {
             dirty_list,
             sums,
             samples,
+            sample_det,
             sample_len,
             free,
             next_id: _,
@@ -122,6 +133,7 @@ impl ObjectPool {
             + dirty_list.heap_bytes()
             + sums.heap_bytes()
             + samples.heap_bytes()
+            + sample_det.heap_bytes()
             + sample_len.heap_bytes()
             + free.heap_bytes()
     }
@@ -186,8 +198,8 @@ impl ObjectPool {
         self.rng.wrapping_mul(0x2545_F491_4F6C_DD1D)
     }
 
-    /// Assigns one detection's normalised class-score vector with hard class `hard_class`.
-    pub fn add_observation(&mut self, slot: u32, vector: &[f32], hard_class: usize) {
+    /// Assigns detection `det` (its normalised class-score vector, hard class `hard_class`) to the object.
+    pub fn add_observation(&mut self, slot: u32, det: u64, vector: &[f32], hard_class: usize) {
         let s = slot as usize;
         let c = self.classes;
         for (sum, v) in self.sums[s * c..(s + 1) * c].iter_mut().zip(vector) {
@@ -206,22 +218,40 @@ impl ObjectPool {
         if let Some(j) = target {
             let base = (s * self.samples_cap + j) * c;
             self.samples[base..base + c].copy_from_slice(vector);
+            self.sample_det[s * self.samples_cap + j] = det;
         }
         self.mark_dirty(slot);
     }
 
-    /// Moves the store of `from` into `into` (sums and counts add, samples are re-drawn in proportion).
+    /// Moves the store of `from` into `into`: sums and counts add, less the detections both hold (counted once),
+    /// and the samples are re-drawn in proportion to each side's views.
     pub fn merge_store(&mut self, into: u32, from: u32) {
         let (a, b) = (into as usize, from as usize);
         let c = self.classes;
+        let cap = self.samples_cap;
+        // B's samples whose detection A holds too are moved to B's end and not counted again.
+        let la = self.sample_len[a] as usize;
+        let mut lb = self.sample_len[b] as usize;
+        let mut j = 0;
+        while j < lb {
+            let det = self.sample_det[b * cap + j];
+            if self.sample_det[a * cap..a * cap + la].contains(&det) {
+                for k in 0..c {
+                    self.sums[b * c + k] -= f64::from(self.samples[(b * cap + j) * c + k]);
+                }
+                self.observations[b] -= 1;
+                lb -= 1;
+                self.swap_samples(b, j, lb);
+            } else {
+                j += 1;
+            }
+        }
         for k in 0..c {
             self.sums[a * c + k] += self.sums[b * c + k];
         }
         let (na, nb) = (self.observations[a], self.observations[b]);
         self.observations[a] = na + nb;
         self.class_mask[a] |= self.class_mask[b];
-        let (la, lb) = (self.sample_len[a] as usize, self.sample_len[b] as usize);
-        let cap = self.samples_cap;
         if la + lb <= cap {
             for j in 0..lb {
                 self.copy_sample(b, j, a, la + j);
@@ -262,6 +292,16 @@ impl ObjectPool {
         let src = (from * self.samples_cap + j_from) * c;
         let dst = (to * self.samples_cap + j_to) * c;
         self.samples.copy_within(src..src + c, dst);
+        self.sample_det[to * self.samples_cap + j_to] = self.sample_det[from * self.samples_cap + j_from];
+    }
+
+    fn swap_samples(&mut self, slot: usize, i: usize, j: usize) {
+        let c = self.classes;
+        let base = slot * self.samples_cap;
+        for k in 0..c {
+            self.samples.swap((base + i) * c + k, (base + j) * c + k);
+        }
+        self.sample_det.swap(base + i, base + j);
     }
 
     /// The stored class-score vectors of the slot, `classes` floats each, in storage order.

@@ -1,6 +1,8 @@
 //! A snapshot of the map for people and for the frame queue: `objects.json`, `disagreement.npy`, `explored.npy`
 //! (K×K little-endian float32, NumPy format 1.0, header written here: it is 10 bytes plus one dict line, not
 //! worth a dependency) and 8-bit grey PNG renderings of both (north up: the PNG's top row is the window's max y).
+//! `disagreement.npy` holds H as the map keeps it, the per-cell sum of s(u); its PNG is scaled so the largest cell
+//! is white.
 
 use std::fs;
 use std::io::{BufWriter, Write};
@@ -43,7 +45,7 @@ pub struct ObjectRecord {
 pub struct Snapshot {
     /// Objects, by id.
     pub objects: Vec<ObjectRecord>,
-    /// H and M as the policy sees them.
+    /// H (the per-cell sum) and M over the policy window.
     pub topdown: TopDownMaps,
     /// Which score H holds.
     pub score_kind: ScoreKind,
@@ -130,8 +132,15 @@ impl Snapshot {
         let k = self.topdown.k;
         write_npy_f32(&dir.join("disagreement.npy"), &self.topdown.disagreement, [k, k])?;
         write_npy_f32(&dir.join("explored.npy"), &self.topdown.explored, [k, k])?;
-        write_png(&dir.join("disagreement.png"), &self.topdown.disagreement, k)?;
-        write_png(&dir.join("explored.png"), &self.topdown.explored, k)?;
+        let h_max = self.topdown.disagreement.iter().fold(0.0f32, |a, b| a.max(*b));
+        let h_scale = if h_max > 0.0 { 1.0 / h_max } else { 1.0 };
+        write_png(
+            &dir.join("disagreement.png"),
+            &self.topdown.disagreement,
+            h_scale,
+            k,
+        )?;
+        write_png(&dir.join("explored.png"), &self.topdown.explored, 1.0, k)?;
         let objects: Vec<ObjectJson<'_>> = self
             .objects
             .iter()
@@ -211,7 +220,8 @@ fn write_npy(
     w.flush().map_err(io)
 }
 
-fn write_png(path: &Path, data: &[f32], k: usize) -> Result<(), MapError> {
+/// Writes `data × scale`, clamped to [0, 1], as 8-bit grey.
+fn write_png(path: &Path, data: &[f32], scale: f32, k: usize) -> Result<(), MapError> {
     let io = |source| MapError::Io {
         path: path.to_path_buf(),
         source,
@@ -230,7 +240,7 @@ fn write_png(path: &Path, data: &[f32], k: usize) -> Result<(), MapError> {
         pixels.extend(
             data[r * k..(r + 1) * k]
                 .iter()
-                .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8),
+                .map(|v| ((v * scale).clamp(0.0, 1.0) * 255.0).round() as u8),
         );
     }
     writer.write_image_data(&pixels).map_err(png_err)?;

@@ -1,4 +1,5 @@
-//! Whole frames through the map: a rendered room, bad input refused without change, and the snapshot files.
+//! Whole frames through the map: a rendered room, bad frames refused without change (a malformed detection left
+//! out and counted), and the snapshot files.
 
 #![allow(clippy::unwrap_used)] // tests: a failed unwrap is a failed test
 
@@ -6,7 +7,7 @@
 mod scene;
 
 use lookaround_map::{
-    DepthImage, Detection, Frame, MapConfig, MapError, MaskView, PinholeIntrinsics, SemanticMap,
+    DepthImage, Detection, DropReason, Frame, MapConfig, MapError, MaskView, PinholeIntrinsics, SemanticMap,
 };
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use scene::{Camera, DEPTH_SCALE, OwnedDetection, Scene, detect, look_at, render};
@@ -118,7 +119,9 @@ fn a_rendered_room_gives_objects_inside_their_boxes_and_explored_floor() {
     assert!(map.explored_m2() > 5.0, "explored {} m²", map.explored_m2());
     let td = map.topdown();
     assert_eq!(td.disagreement.len(), 128 * 128);
-    assert!(td.disagreement.iter().all(|v| (0.0..=1.0).contains(v)));
+    // H is a sum of object scores: between 0 and objects_per_column × ln 7.
+    let h_max = 6.0 * 7f32.ln() + 1e-5;
+    assert!(td.disagreement.iter().all(|v| (0.0..=h_max).contains(v)));
     assert!(td.explored.iter().all(|v| (0.0..=1.0).contains(v)));
     assert!(
         td.disagreement.iter().any(|v| *v > 0.0),
@@ -219,56 +222,6 @@ fn bad_input_is_an_error_and_changes_nothing() {
         Err(MapError::Pose { .. })
     ));
 
-    let mut bad_mask = Rendered {
-        depth: good.depth.clone(),
-        dets: good.dets.clone(),
-        pose: good.pose,
-    };
-    bad_mask.dets[0].mask.pop();
-    let err = fuse(&mut map, &cam, &bad_mask).unwrap_err();
-    assert!(matches!(err, MapError::Mask { index: 0, .. }), "{err}");
-    assert!(err.to_string().contains("expected"), "{err}");
-    let mut outside = Rendered {
-        depth: good.depth.clone(),
-        dets: good.dets.clone(),
-        pose: good.pose,
-    };
-    outside.dets[0].x0 = cam.width;
-    assert!(matches!(
-        fuse(&mut map, &cam, &outside),
-        Err(MapError::Mask { index: 0, .. })
-    ));
-
-    let mut short = Rendered {
-        depth: good.depth.clone(),
-        dets: good.dets.clone(),
-        pose: good.pose,
-    };
-    let last = short.dets.len() - 1;
-    short.dets[last].class_scores.pop();
-    let err = fuse(&mut map, &cam, &short).unwrap_err();
-    assert!(
-        matches!(
-            err,
-            MapError::ClassVectorLength {
-                len: 6,
-                expected: 7,
-                ..
-            }
-        ),
-        "{err}"
-    );
-    let mut negative = Rendered {
-        depth: good.depth.clone(),
-        dets: good.dets.clone(),
-        pose: good.pose,
-    };
-    negative.dets[0].class_scores[2] = f32::NAN;
-    assert!(matches!(
-        fuse(&mut map, &cam, &negative),
-        Err(MapError::ClassScores { .. })
-    ));
-
     let zero_k = Camera { fx: 0.0, ..cam };
     let err = fuse(&mut map, &zero_k, good).unwrap_err();
     assert!(matches!(err, MapError::Intrinsics { field: "fx", .. }), "{err}");
@@ -290,8 +243,37 @@ fn bad_input_is_an_error_and_changes_nothing() {
     ));
 
     assert_eq!(state(&map), before, "no failed call touched the map");
-    fuse(&mut map, &cam, good).unwrap();
+    let used = fuse(&mut map, &cam, good).unwrap().detections_used;
     assert_ne!(state(&map).0.frames, before.0.frames);
+    let first_used = usize::from(good.dets[0].score >= map.config().score_threshold);
+
+    // A malformed detection does not make a bad frame: it is left out and counted by reason, and the rest of the
+    // frame is fused.
+    type Spoil = fn(&mut Rendered, u32);
+    let cases: [(Spoil, DropReason); 4] = [
+        (|r, _| r.dets[0].mask.truncate(1), DropReason::Geometry),
+        (|r, width| r.dets[0].x0 = width, DropReason::Geometry),
+        (
+            |r, _| r.dets[0].class_scores.truncate(6),
+            DropReason::ClassVectorLength,
+        ),
+        (
+            |r, _| r.dets[0].class_scores[2] = f32::NAN,
+            DropReason::ClassScores,
+        ),
+    ];
+    for (spoil, reason) in cases {
+        let mut spoilt = Rendered {
+            depth: good.depth.clone(),
+            dets: good.dets.clone(),
+            pose: good.pose,
+        };
+        spoil(&mut spoilt, cam.width);
+        let fs = fuse(&mut map, &cam, &spoilt).unwrap();
+        assert_eq!(fs.last_dropped, Some((0, reason)));
+        assert_eq!(fs.dropped_detections.total(), 1);
+        assert_eq!(fs.detections_used, used - first_used, "the others are fused");
+    }
 }
 
 #[test]

@@ -337,9 +337,12 @@ proptest! {
                     h[c] += lookaround_map::score_of(&o.scores, kind);
                 }
             }
+            // H is the sum itself; the policy's plane is H in units of one object's largest score, unclipped.
             let scale = lookaround_map::score_max(kind, 7);
-            for (got, want) in td.disagreement.iter().zip(&h) {
-                prop_assert!((f64::from(*got) - (want / scale).min(1.0)).abs() < 1e-5, "{} vs {}", got, want / scale);
+            let policy = td.policy_disagreement();
+            for ((got, want), plane) in td.disagreement.iter().zip(&h).zip(&policy) {
+                prop_assert!((f64::from(*got) - want).abs() < 1e-5, "{} vs {}", got, want);
+                prop_assert!((f64::from(*plane) - want / scale).abs() < 1e-5, "{} vs {}", plane, want / scale);
             }
         }
     }

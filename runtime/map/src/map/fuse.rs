@@ -3,9 +3,14 @@
 
 use std::time::Instant;
 
+use nalgebra::Isometry3;
+
 use super::{MAX_IMAGE_WIDTH, SemanticMap, TALLY_CAP, score_of};
 use crate::error::MapError;
-use crate::input::{Detection, Frame, MAX_TRANSLATION_M, validate_frame};
+use crate::input::{
+    Detection, DetectionDrops, DropReason, Frame, MAX_TRANSLATION_M, drop_reason, validate_detection,
+    validate_frame, validate_pose, validate_scores,
+};
 use crate::lift::{Lifter, erode, floor_i64};
 use crate::voxels::{BLOCK_VOXELS, EMPTY, MAX_BLOCK_COORD, NONE, split_key};
 
@@ -22,6 +27,10 @@ pub struct FrameStats {
     pub class_changes: usize,
     /// Points dropped (no block could be freed, or beyond the block coordinate range).
     pub dropped_points: usize,
+    /// Detections left out as malformed, by reason (the rest of the frame was fused).
+    pub dropped_detections: DetectionDrops,
+    /// The last detection left out: its index in the frame and why.
+    pub last_dropped: Option<(usize, DropReason)>,
     /// Lifting (erosion + back-projection), nanoseconds.
     pub lift_ns: u64,
     /// Voxel update (block lookup, allocation, eviction, max rule), nanoseconds.
@@ -46,8 +55,27 @@ pub struct PointDetection<'a> {
 }
 
 impl SemanticMap {
-    /// Fuses one frame. On error nothing in the map changed.
+    /// Fuses one frame. A malformed detection is left out and counted ([`FrameStats::dropped_detections`]); an
+    /// unusable frame is an error, and then nothing in the map changed.
     pub fn fuse(&mut self, frame: &Frame<'_>) -> Result<FrameStats, MapError> {
+        self.validate(frame)?;
+        Ok(self.fuse_valid(frame))
+    }
+
+    /// Sets the robot base pose (as [`SemanticMap::update_pose`]) and fuses the frame taken there, as one step:
+    /// when either is rejected, nothing in the map changed, its pose included.
+    pub fn fuse_with_pose(
+        &mut self,
+        world_from_base: Isometry3<f64>,
+        frame: &Frame<'_>,
+    ) -> Result<FrameStats, MapError> {
+        validate_pose("world_from_base", &world_from_base)?;
+        self.validate(frame)?;
+        self.set_pose(world_from_base);
+        Ok(self.fuse_valid(frame))
+    }
+
+    fn validate(&self, frame: &Frame<'_>) -> Result<(), MapError> {
         validate_frame(frame, &self.config)?;
         if frame.depth.width > MAX_IMAGE_WIDTH {
             return Err(MapError::DepthImage {
@@ -56,6 +84,10 @@ impl SemanticMap {
                 what: format!("expected width <= {MAX_IMAGE_WIDTH}"),
             });
         }
+        Ok(())
+    }
+
+    fn fuse_valid(&mut self, frame: &Frame<'_>) -> FrameStats {
         self.seq += 1;
         self.stats.frames += 1;
         self.stats.last_stamp_ns = frame.stamp_ns;
@@ -70,7 +102,12 @@ impl SemanticMap {
             self.config.depth_max_m,
         );
         let mut fs = FrameStats::default();
-        for det in frame.detections {
+        let (w, h, classes) = (frame.depth.width, frame.depth.height, self.config.num_classes);
+        for (index, det) in frame.detections.iter().enumerate() {
+            if let Err(e) = validate_detection(index, det, w, h, classes) {
+                self.drop_detection(&mut fs, index, drop_reason(&e));
+                continue;
+            }
             self.fuse_detection(det.score, det.class_scores, &mut fs, |map| {
                 map.lift_detection(frame, det, &lifter);
             });
@@ -84,11 +121,18 @@ impl SemanticMap {
         fs.topdown_ns = (t5 - t4).as_nanos() as u64;
         fs.dropped_points += std::mem::take(&mut self.lift_overflow) as usize;
         self.stats.dropped_points += fs.dropped_points as u64;
-        Ok(fs)
+        fs
+    }
+
+    fn drop_detection(&mut self, fs: &mut FrameStats, index: usize, reason: DropReason) {
+        fs.dropped_detections.count(reason);
+        fs.last_dropped = Some((index, reason));
+        self.stats.dropped_detections.count(reason);
     }
 
     /// Fuses detections given as world points (a depth-free path: point clouds, tests). Each detection counts as
-    /// one observation; the frame counter advances as in [`SemanticMap::fuse`]; free space is not touched.
+    /// one observation; the frame counter advances as in [`SemanticMap::fuse`]; free space is not touched. A
+    /// detection with bad scores, too many points or a point not finite within 1e6 m is left out and counted.
     pub fn fuse_points(&mut self, detections: &[PointDetection<'_>]) -> Result<FrameStats, MapError> {
         if detections.len() > self.config.max_detections {
             return Err(MapError::TooManyDetections {
@@ -96,33 +140,19 @@ impl SemanticMap {
                 max: self.config.max_detections,
             });
         }
-        for (index, det) in detections.iter().enumerate() {
-            crate::input::validate_scores(index, det.score, det.class_scores, self.config.num_classes)?;
-            if det.points_world_m.len() > self.keys.capacity() {
-                return Err(MapError::Mask {
-                    index,
-                    what: format!(
-                        "has {} points, expected at most {}",
-                        det.points_world_m.len(),
-                        self.keys.capacity()
-                    ),
-                });
-            }
-            if let Some(p) = det
-                .points_world_m
-                .iter()
-                .find(|p| !p.iter().all(|c| c.is_finite() && c.abs() <= MAX_TRANSLATION_M))
-            {
-                return Err(MapError::Mask {
-                    index,
-                    what: format!("point {p:?}: expected finite within 1e6 m"),
-                });
-            }
-        }
         self.seq += 1;
         self.stats.frames += 1;
         let mut fs = FrameStats::default();
-        for det in detections {
+        for (index, det) in detections.iter().enumerate() {
+            if let Err(e) = validate_scores(index, det.score, det.class_scores, self.config.num_classes) {
+                self.drop_detection(&mut fs, index, drop_reason(&e));
+                continue;
+            }
+            let in_range = |p: &[f64; 3]| p.iter().all(|c| c.is_finite() && c.abs() <= MAX_TRANSLATION_M);
+            if det.points_world_m.len() > self.keys.capacity() || !det.points_world_m.iter().all(in_range) {
+                self.drop_detection(&mut fs, index, DropReason::Geometry);
+                continue;
+            }
             self.fuse_detection(det.score, det.class_scores, &mut fs, |map| {
                 map.keys_of_points(det.points_world_m);
             });

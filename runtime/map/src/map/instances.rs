@@ -71,7 +71,7 @@ impl SemanticMap {
             let o = self.voxels.object[self.touched[i] as usize];
             if o != NONE && self.objects.stamp[o as usize] != self.det_seq {
                 self.objects.stamp[o as usize] = self.det_seq;
-                self.objects.add_observation(o, &self.vector, hard);
+                self.objects.add_observation(o, self.det_seq, &self.vector, hard);
             }
         }
     }

@@ -7,15 +7,19 @@ use crate::config::ScoreKind;
 use crate::objects::Scores;
 use crate::voxels::{BLOCK_VOXELS, EMPTY};
 
-/// The policy's view: H and M as K×K row-major `f32` in [0, 1], row r = window min y + r cells, column c = window
-/// min x + c cells; plus the agent's yaw.
+/// The top-down window the policy reads: H and M as K×K row-major `f32`, row r = window min y + r cells, column
+/// c = window min x + c cells; plus the agent's yaw. The policy's input plane for H is
+/// [`TopDownMaps::policy_disagreement_into`] (H in units of one object's largest score), not H itself.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TopDownMaps {
     /// Side in cells.
     pub k: usize,
-    /// Disagreement map: per cell the sum of the object scores in the column, divided by the score kind's maximum
-    /// for one object (ln C for entropy, 1 for cosine, √2 for Euclidean, C − 1 for count), clipped to 1.
+    /// Disagreement map H (the paper's): per cell the sum of the configured score s(u) over the objects with
+    /// voxels in the column, unclipped; between 0 and `objects_per_column` × [`TopDownMaps::score_max`].
     pub disagreement: Vec<f32>,
+    /// The largest score one object can have for the configured kind ([`score_max`]: ln C for entropy, 1 for
+    /// cosine, √2 for Euclidean, C − 1 for count).
+    pub score_max: f64,
     /// Explored map: 0.5 × explored fraction of the cell; the agent's cells are 1.
     pub explored: Vec<f32>,
     /// Agent yaw in the world (rotation about z from +x), radians.
@@ -24,6 +28,24 @@ pub struct TopDownMaps {
     pub window_min_xy_m: [f64; 2],
     /// Cell edge, metres.
     pub cell_m: f64,
+}
+
+impl TopDownMaps {
+    /// The policy's H plane: H divided by [`TopDownMaps::score_max`], not clipped, so two uncertain objects in a
+    /// cell weigh more than one. Equal to the clipped input the shipped policies were trained on wherever that
+    /// was below 1; bounded by `objects_per_column` (6 by default), as a column holds at most that many objects.
+    pub fn policy_disagreement_into(&self, out: &mut Vec<f32>) {
+        let scale = (1.0 / self.score_max) as f32;
+        out.clear();
+        out.extend(self.disagreement.iter().map(|h| h * scale));
+    }
+
+    /// [`TopDownMaps::policy_disagreement_into`], freshly allocated.
+    pub fn policy_disagreement(&self) -> Vec<f32> {
+        let mut out = Vec::with_capacity(self.disagreement.len());
+        self.policy_disagreement_into(&mut out);
+        out
+    }
 }
 
 /// An object as the snapshot and the reconciliation see it.
@@ -71,7 +93,8 @@ pub fn score_of(s: &Scores, kind: ScoreKind) -> f64 {
     }
 }
 
-/// Largest value of one object's score of `kind` with `classes` entries per vector: H's normaliser.
+/// Largest value of one object's score of `kind` with `classes` entries per vector: the unit of the policy's H
+/// plane ([`TopDownMaps::policy_disagreement_into`]).
 pub fn score_max(kind: ScoreKind, classes: usize) -> f64 {
     match kind {
         ScoreKind::Entropy => (classes as f64).ln(),
@@ -88,6 +111,7 @@ impl SemanticMap {
         let mut out = TopDownMaps {
             k,
             disagreement: vec![0.0; k * k],
+            score_max: score_max(self.config.score_kind, self.config.num_classes),
             explored: vec![0.0; k * k],
             agent_yaw_rad: 0.0,
             window_min_xy_m: [0.0; 2],
@@ -111,6 +135,7 @@ impl SemanticMap {
         let j0 = ((centre[1] - self.columns.min_xy_m[1]) / cell - k as f64 / 2.0).round() as i64;
         out.k = k;
         out.cell_m = cell;
+        out.score_max = score_max(self.config.score_kind, self.config.num_classes);
         out.window_min_xy_m = [
             self.columns.min_xy_m[0] + i0 as f64 * cell,
             self.columns.min_xy_m[1] + j0 as f64 * cell,
@@ -119,7 +144,6 @@ impl SemanticMap {
         out.disagreement.resize(k * k, 0.0);
         out.explored.clear();
         out.explored.resize(k * k, 0.0);
-        let h_scale = (1.0 / score_max(self.config.score_kind, self.config.num_classes)) as f32;
         let per_col = (cell / self.explored.cell_m).powi(2) as f32;
         for r in 0..k as i64 {
             let j = j0 + r;
@@ -133,7 +157,7 @@ impl SemanticMap {
                 }
                 let col = (j * side + i) as usize;
                 let o = (r as usize) * k + c as usize;
-                out.disagreement[o] = (self.columns.h[col] * h_scale).clamp(0.0, 1.0);
+                out.disagreement[o] = self.columns.h[col];
                 out.explored[o] = 0.5 * (f32::from(self.columns.explored[col]) / per_col).min(1.0);
             }
         }
