@@ -1,11 +1,12 @@
 //! The learned exploration policy: an exported ONNX network run with tract.
 //!
-//! For: turning the policy's inputs — the disagreement map H and the explored map M (K×K each, in
-//! [0, 1]) and the agent's yaw — into a long-term goal in [0, 1]² of the policy's map window: the
-//! network's deterministic goal and, when the model exports it, the spread of the Gaussian it was trained
-//! as, so a caller can sample the goal as training did ([`PolicyOutput::sampled`]). The
-//! network's interface is fixed by `models/lookaround_models/policy_net.py` and checked when a model is
-//! loaded, so a model of the wrong shape is a clear error at start, not a wrong goal at run time. Not for:
+//! For: turning the policy's inputs — the disagreement map H (K×K, in units of one object's largest score,
+//! ≥ 0: `TopDownMaps::policy_disagreement_into`), the explored map M (K×K, in [0, 1]) and the agent's yaw —
+//! into a long-term goal in [0, 1]² of the policy's map window: the network's deterministic goal and, when
+//! the model exports it, the spread of the Gaussian it was trained as, so a caller can sample the goal as
+//! training did ([`PolicyOutput::sampled`]). The network's interface is fixed by
+//! `models/lookaround_models/policy_net.py` and checked when a model is loaded, so a model of the wrong
+//! shape is a clear error at start, not a wrong goal at run time. Not for:
 //! building the maps (`lookaround_map`), choosing goals without a network (random and frontier live in
 //! `lookaround_plan`), or turning the goal into map coordinates and a path (the daemon and planner).
 //!
@@ -54,7 +55,9 @@ pub enum PolicyError {
 /// The policy's view of the world at one decision.
 #[derive(Debug, Clone, Copy)]
 pub struct PolicyInput<'a> {
-    /// K×K disagreement map H, row-major, in [0, 1].
+    /// K×K disagreement map H divided by the largest score of one object (`lookaround_map`'s
+    /// `TopDownMaps::policy_disagreement_into`), row-major, finite and ≥ 0: above 1 where uncertain objects share a
+    /// cell, never clipped.
     pub disagreement: &'a [f32],
     /// K×K explored map M with the agent drawn in, row-major, in [0, 1].
     pub explored: &'a [f32],
@@ -156,19 +159,24 @@ impl OnnxPolicy {
         Ok(self.run(input)?.goal)
     }
 
-    /// Runs the network once. Inputs outside [0, 1] or non-finite are an error, not clamped.
+    /// Runs the network once. A disagreement value that is negative or not finite, or an explored value outside
+    /// [0, 1], is an error, not clamped.
     pub fn run(&mut self, input: &PolicyInput<'_>) -> Result<PolicyOutput, PolicyError> {
         let cells = self.k * self.k;
-        for (name, plane) in [("disagreement", input.disagreement), ("explored", input.explored)] {
+        let planes = [
+            ("disagreement", input.disagreement, f32::MAX, "finite and >= 0"),
+            ("explored", input.explored, 1.0, "[0, 1]"),
+        ];
+        for (name, plane, max, expected) in planes {
             if plane.len() != cells {
                 return Err(PolicyError::Input(format!(
                     "{name} map has {} cells, expected K×K = {cells}",
                     plane.len()
                 )));
             }
-            if let Some(bad) = plane.iter().find(|v| !(0.0..=1.0).contains(*v)) {
+            if let Some(bad) = plane.iter().find(|v| !(0.0..=max).contains(*v)) {
                 return Err(PolicyError::Input(format!(
-                    "{name} map has value {bad}, expected [0, 1]"
+                    "{name} map has value {bad}, expected {expected}"
                 )));
             }
         }

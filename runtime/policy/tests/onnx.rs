@@ -93,6 +93,26 @@ fn bad_inputs_are_errors_not_goals() {
             })
             .is_err()
     );
+    let mut shared = h.clone();
+    shared[7] = 1.75; // two uncertain objects in one cell: H above one object's largest score is an input
+    policy
+        .goal(&PolicyInput {
+            disagreement: &shared,
+            explored: &m,
+            yaw_rad: 0.0,
+        })
+        .unwrap();
+    let mut negative = h.clone();
+    negative[7] = -0.5;
+    assert!(
+        policy
+            .goal(&PolicyInput {
+                disagreement: &negative,
+                explored: &m,
+                yaw_rad: 0.0
+            })
+            .is_err()
+    );
     let mut big = m.clone();
     big[0] = 2.0;
     assert!(
