@@ -8,8 +8,8 @@
 //!
 //! Memory: everything is allocated in [`SemanticMap::new`] within `budget_bytes` and never grows. One voxel costs
 //! [`VOXEL_BYTES`] = 25 B, one 8×8×8 block [`BLOCK_BYTES`] (512 voxels + header and index entry); one object
-//! record [`object_bytes`]`(C, S)` = 80 + 8·C + (4·C + 8)·S bytes (712 B for C = 7 classes and S = 16 samples), plus 4 B
-//! of per-object scratch. When the block pool is full the
+//! record [`object_bytes`]`(C, S)` = 80 + 8·C + (4·C + 8)·S bytes (712 B for C = 7 classes and S = 16 samples:
+//! each sample is a vector and its detection id), plus 4 B of per-object scratch. When the block pool is full the
 //! blocks farthest from the robot are evicted first, then the least recently seen, and the count is kept.
 //!
 //! Thread safety: single writer. Every mutating call takes `&mut self`; the type is `Send` and `Sync`, so readers
