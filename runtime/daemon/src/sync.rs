@@ -10,14 +10,58 @@
 //! Frames leave in capture order: only the oldest waiting frame can leave, and it waits at most
 //! [`SyncConfig::deadline_ns`] (on the arrival clock the caller passes in), so the delay is bounded.
 //! Every queue here has a fixed capacity; when one is full the oldest entry goes, counted.
+//!
+//! # Time
+//!
+//! Stamps come from senders; the receiver's clock ([`Clock`], injected) judges them. Each input stream
+//! (odometry, frames) has a history: the messages accepted so far. A message fits it when its stamp is
+//! after the history's newest and, for odometry, its pose is reachable from the newest pose at
+//! [`SyncConfig::max_speed_m_s`]. Then:
+//!
+//! - A stamp *ahead* — more than [`SyncConfig::max_future_ns`] past the stream's last accepted stamp plus
+//!   the receiver time elapsed since it arrived (for a stream's first message: past the receiver's clock)
+//!   — is dropped and counted (`dropped_odometry_ahead`, `dropped_frame_ahead`), never adopted. A stream
+//!   may run faster than the receiver's clock (a simulator stepping ahead, a log replayed at full speed)
+//!   as long as no single step leads by more than the tolerance.
+//! - A message behind the history by at most `max_future_ns` is late or reordered: dropped and counted
+//!   (`dropped_odometry_backwards`, `dropped_out_of_order`), nothing more; a clock stepped back by less
+//!   than that heals by itself once its stamps pass the history's newest.
+//! - A message that does not fit otherwise (further behind, or an odometry pose out of reach) is dropped
+//!   and counted (`dropped_odometry_backwards`, `dropped_odometry_jump`, `dropped_out_of_order`). When
+//!   [`SyncConfig::reset_after_messages`] such messages in a row are consistent with one another, the
+//!   stream has moved to a new history (a clock stepped back, a log started, a simulator restarted, a
+//!   stream that was ahead when the receiver started): the old history is cleared, as tf2's buffer clears
+//!   on a jump back in time, the last of them starts the new one, and `*_history_resets` counts it. So
+//!   recovery needs no restart and one stray message changes nothing.
+//! - A second publisher on a channel shows as messages that do not fit interleaved with messages that
+//!   do: a run of non-fitting messages interrupted by fitting ones and then continued is counted in
+//!   `*_publisher_conflicts`; the history that was there first is kept.
 
 use std::collections::VecDeque;
 
 use lcm_types::lookaround::{Detections, Odometry, RgbdFrame};
-use nalgebra::{Isometry3, Translation3};
+use nalgebra::{Isometry3, Translation3, Vector3};
 use serde::Deserialize;
 
 use crate::pose::isometry_from_pose;
+
+/// The receiver's clock that stamps are judged against.
+pub trait Clock: std::fmt::Debug + Send {
+    /// Now, in nanoseconds since the Unix epoch (the time base of message stamps).
+    fn now_ns(&self) -> i64;
+}
+
+/// The system's real-time clock.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SystemClock;
+
+impl Clock for SystemClock {
+    fn now_ns(&self) -> i64 {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
+    }
+}
 
 /// Bounds and deadlines of the synchroniser.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -36,6 +80,15 @@ pub struct SyncConfig {
     pub max_pending_detections: usize,
     /// Odometry samples kept (at 100 Hz, 512 is about 5 s of history).
     pub odometry_capacity: usize,
+    /// How far a stream's stamp may lead its previous accepted stamp beyond the receiver time elapsed
+    /// between the two, in nanoseconds; further ahead is dropped as ahead of the receiver's clock.
+    pub max_future_ns: i64,
+    /// Consecutive, mutually consistent messages that do not fit a stream's history after which the
+    /// history is replaced by theirs (a jump back in time, a restarted sender).
+    pub reset_after_messages: u32,
+    /// Fastest the robot base moves, m/s: an odometry sample further from the newest than this speed
+    /// allows (plus 0.1 m) does not fit the history (a teleport, or another publisher's robot).
+    pub max_speed_m_s: f64,
 }
 
 impl Default for SyncConfig {
@@ -47,9 +100,15 @@ impl Default for SyncConfig {
             max_pending_frames: 4,
             max_pending_detections: 16,
             odometry_capacity: 512,
+            max_future_ns: 2_000_000_000,
+            reset_after_messages: 5,
+            max_speed_m_s: 10.0,
         }
     }
 }
+
+/// Slack added to the distance [`SyncConfig::max_speed_m_s`] allows between two odometry samples, m.
+const JUMP_SLACK_M: f64 = 0.1;
 
 /// Why a frame, detections or odometry sample was not used.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -64,20 +123,30 @@ pub enum DropReason {
     FrameNoDetections,
     /// A frame with the sequence number of one already passed on or waiting.
     FrameDuplicate,
-    /// A frame older than one already passed on.
+    /// A frame older than one already passed on (and not yet a new history), or waiting when the frames
+    /// moved to a new history.
     FrameOutOfOrder,
     /// Too many frames waiting; the oldest went.
     FrameQueueFull,
     /// Detections whose frame never came (or was dropped), or that waited past capacity.
     DetectionsOrphaned,
-    /// Odometry whose time is not after the previous sample's.
+    /// Odometry whose time is not after the newest sample's (and not yet a new history).
     OdometryTimeBackwards,
     /// Odometry whose pose is not finite or whose quaternion is not unit.
     OdometryBadPose,
+    /// A frame stamped ahead of the receiver's clock beyond [`SyncConfig::max_future_ns`].
+    FrameAhead,
+    /// The odometry that would have placed the frame came but was refused for a bad pose; counted
+    /// instead of a gap or lateness.
+    FrameOdometryRefused,
+    /// Odometry stamped ahead of the receiver's clock beyond [`SyncConfig::max_future_ns`].
+    OdometryAhead,
+    /// Odometry whose pose is out of reach of the newest at [`SyncConfig::max_speed_m_s`].
+    OdometryJump,
 }
 
 impl DropReason {
-    pub const ALL: [DropReason; 10] = [
+    pub const ALL: [DropReason; 14] = [
         Self::FrameOdometryGap,
         Self::FrameOlderThanOdometry,
         Self::FrameOdometryLate,
@@ -88,6 +157,10 @@ impl DropReason {
         Self::DetectionsOrphaned,
         Self::OdometryTimeBackwards,
         Self::OdometryBadPose,
+        Self::FrameAhead,
+        Self::FrameOdometryRefused,
+        Self::OdometryAhead,
+        Self::OdometryJump,
     ];
 
     /// The counter name in STATUS.
@@ -103,6 +176,10 @@ impl DropReason {
             Self::DetectionsOrphaned => "dropped_orphan_detections",
             Self::OdometryTimeBackwards => "dropped_odometry_backwards",
             Self::OdometryBadPose => "dropped_odometry_bad_pose",
+            Self::FrameAhead => "dropped_frame_ahead",
+            Self::FrameOdometryRefused => "dropped_frame_odometry_refused",
+            Self::OdometryAhead => "dropped_odometry_ahead",
+            Self::OdometryJump => "dropped_odometry_jump",
         }
     }
 }
@@ -114,6 +191,14 @@ pub struct SyncCounters {
     pub frames_synced: u64,
     /// Frames passed on depth-only.
     pub frames_depth_only: u64,
+    /// Times the odometry history was replaced by a new one (see the module doc, Time).
+    pub odometry_history_resets: u64,
+    /// Times the frame history was replaced by a new one.
+    pub frame_history_resets: u64,
+    /// Interleavings of odometry that cannot all be true: a second publisher.
+    pub odometry_publisher_conflicts: u64,
+    /// Interleavings of frames from two time lines: a second publisher.
+    pub frame_publisher_conflicts: u64,
     drops: [u64; DropReason::ALL.len()],
 }
 
@@ -125,6 +210,16 @@ impl SyncCounters {
     /// Every drop counter by its STATUS name.
     pub fn drops(&self) -> impl Iterator<Item = (&'static str, u64)> + '_ {
         DropReason::ALL.iter().map(|r| (r.name(), self.dropped(*r)))
+    }
+
+    /// The time-line counters (resets and conflicts) by their STATUS names.
+    pub fn time_events(&self) -> [(&'static str, u64); 4] {
+        [
+            ("odometry_history_resets", self.odometry_history_resets),
+            ("frame_history_resets", self.frame_history_resets),
+            ("odometry_publisher_conflicts", self.odometry_publisher_conflicts),
+            ("frame_publisher_conflicts", self.frame_publisher_conflicts),
+        ]
     }
 
     /// Frames dropped, whatever the reason.
@@ -144,7 +239,11 @@ impl SyncCounters {
 fn is_frame_drop(reason: DropReason) -> bool {
     !matches!(
         reason,
-        DropReason::DetectionsOrphaned | DropReason::OdometryTimeBackwards | DropReason::OdometryBadPose
+        DropReason::DetectionsOrphaned
+            | DropReason::OdometryTimeBackwards
+            | DropReason::OdometryBadPose
+            | DropReason::OdometryAhead
+            | DropReason::OdometryJump
     )
 }
 
@@ -163,6 +262,8 @@ struct PendingFrame {
     frame: RgbdFrame,
     detections: Option<Detections>,
     arrived_ns: i64,
+    /// An odometry sample that would have placed this frame was refused for a bad pose.
+    odometry_refused: bool,
 }
 
 #[derive(Debug)]
@@ -176,24 +277,200 @@ enum PoseAt {
     Never(DropReason),
 }
 
+/// How a message stands to its stream's history, as the caller sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Fit {
+    /// After the newest, and (odometry) within reach of it.
+    Fits,
+    /// Behind the newest by no more than the tolerance: late or reordered; dropped, not a new history.
+    Late,
+    /// Further behind, or out of reach: maybe a new history.
+    Foreign,
+}
+
+/// What the time line made of one message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Verdict {
+    /// It fits the history: use it.
+    Fits,
+    /// Stamped ahead of the receiver's clock: drop it.
+    Ahead,
+    /// It does not fit the history: drop it.
+    Foreign,
+    /// It completes a run of consistent non-fitting messages: clear the history and start a new one
+    /// with it.
+    Reset,
+}
+
+/// The last of a run of messages that did not fit a stream's history.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    stamp_ns: i64,
+    received_ns: i64,
+    position_m: Option<Vector3<f64>>,
+    /// Messages of the run since the last one that fit the history.
+    consecutive: u32,
+    /// A message fitting the history came since the run's last message.
+    interrupted: bool,
+}
+
+/// One stream's time as the receiver judges it (see the module doc, Time).
+#[derive(Debug, Default)]
+struct Timeline {
+    /// Stamp and receiver time of the last message accepted.
+    anchor: Option<(i64, i64)>,
+    run: Option<Run>,
+}
+
+/// Limits a [`Timeline`] judges with, from [`SyncConfig`].
+#[derive(Debug, Clone, Copy)]
+struct Limits {
+    max_future_ns: i64,
+    reset_after_messages: u32,
+    max_speed_m_s: f64,
+}
+
+impl Limits {
+    fn of(config: &SyncConfig) -> Self {
+        Self {
+            max_future_ns: config.max_future_ns,
+            reset_after_messages: config.reset_after_messages.max(1),
+            max_speed_m_s: config.max_speed_m_s,
+        }
+    }
+
+    /// Whether a base at `from` can be at `to` `dt_ns` later.
+    fn reachable(&self, from: Option<Vector3<f64>>, to: Option<Vector3<f64>>, dt_ns: i64) -> bool {
+        match (from, to) {
+            (Some(a), Some(b)) => (b - a).norm() <= self.max_speed_m_s * dt_ns as f64 * 1e-9 + JUMP_SLACK_M,
+            _ => true,
+        }
+    }
+
+    /// How a message at `stamp_ns` stands to a history whose newest is `newest_ns`; `reachable` whether it
+    /// is within reach of the newest (odometry; `true` for frames).
+    fn fit(&self, stamp_ns: i64, newest_ns: Option<i64>, reachable: bool) -> Fit {
+        match newest_ns {
+            Some(newest) if stamp_ns <= newest => {
+                if newest.saturating_sub(stamp_ns) <= self.max_future_ns {
+                    Fit::Late
+                } else {
+                    Fit::Foreign
+                }
+            }
+            _ if reachable => Fit::Fits,
+            _ => Fit::Foreign,
+        }
+    }
+
+    /// Whether `stamp_ns`, received at `received_ns`, leads `(since_stamp_ns, since_received_ns)` by more
+    /// than the tolerance.
+    fn ahead(&self, stamp_ns: i64, received_ns: i64, since: (i64, i64)) -> bool {
+        let expected = since.0.saturating_add(received_ns.saturating_sub(since.1).max(0));
+        stamp_ns > expected.saturating_add(self.max_future_ns)
+    }
+}
+
+/// The counters a [`Timeline`] moves.
+struct TimeCounters<'a> {
+    resets: &'a mut u64,
+    conflicts: &'a mut u64,
+}
+
+impl Timeline {
+    /// Judges a message stamped `stamp_ns` and received at `received_ns` (receiver's clock); `fit` is how
+    /// it stands to the stream's history, `position_m` is its pose's position (odometry only).
+    fn judge(
+        &mut self,
+        stamp_ns: i64,
+        received_ns: i64,
+        fit: Fit,
+        position_m: Option<Vector3<f64>>,
+        limits: &Limits,
+        counters: TimeCounters<'_>,
+    ) -> Verdict {
+        let ahead = limits.ahead(
+            stamp_ns,
+            received_ns,
+            self.anchor.unwrap_or((received_ns, received_ns)),
+        );
+        if fit == Fit::Late {
+            return Verdict::Foreign;
+        }
+        if fit == Fit::Fits && !ahead {
+            if let Some(run) = &mut self.run {
+                run.consecutive = 0;
+                run.interrupted = true;
+            }
+            self.anchor = Some((stamp_ns, received_ns));
+            return Verdict::Fits;
+        }
+        let continued = self.run.filter(|run| {
+            stamp_ns > run.stamp_ns
+                && !limits.ahead(stamp_ns, received_ns, (run.stamp_ns, run.received_ns))
+                && limits.reachable(run.position_m, position_m, stamp_ns - run.stamp_ns)
+        });
+        let consecutive = match continued {
+            Some(run) => {
+                if run.interrupted {
+                    *counters.conflicts += 1;
+                }
+                run.consecutive + 1
+            }
+            None => 1,
+        };
+        if consecutive >= limits.reset_after_messages {
+            self.run = None;
+            self.anchor = Some((stamp_ns, received_ns));
+            *counters.resets += 1;
+            return Verdict::Reset;
+        }
+        self.run = Some(Run {
+            stamp_ns,
+            received_ns,
+            position_m,
+            consecutive,
+            interrupted: false,
+        });
+        if ahead { Verdict::Ahead } else { Verdict::Foreign }
+    }
+}
+
 /// The synchroniser. Single-threaded: the daemon's input stage owns it.
 #[derive(Debug)]
 pub struct Synchroniser {
     config: SyncConfig,
+    limits: Limits,
+    clock: Box<dyn Clock>,
     odometry: VecDeque<(i64, Isometry3<f64>)>,
+    odometry_time: Timeline,
+    /// Stamp of the newest odometry sample refused for a bad pose.
+    odometry_refused_ns: Option<i64>,
     frames: VecDeque<PendingFrame>,
+    frame_time: Timeline,
     detections: VecDeque<PendingDetections>,
     last_passed: Option<(i64, i64)>,
     counters: SyncCounters,
 }
 
 impl Synchroniser {
+    /// A synchroniser judging stamps against the system clock.
     pub fn new(config: SyncConfig) -> Self {
+        Self::with_clock(config, Box::new(SystemClock))
+    }
+
+    /// A synchroniser judging stamps against `clock`.
+    pub fn with_clock(config: SyncConfig, clock: Box<dyn Clock>) -> Self {
         Self {
             odometry: VecDeque::with_capacity(config.odometry_capacity.max(2)),
             frames: VecDeque::with_capacity(config.max_pending_frames.max(1)),
             detections: VecDeque::with_capacity(config.max_pending_detections.max(1)),
+            limits: Limits::of(&config),
             config,
+            clock,
+            odometry_time: Timeline::default(),
+            odometry_refused_ns: None,
+            frame_time: Timeline::default(),
             last_passed: None,
             counters: SyncCounters::default(),
         }
@@ -208,48 +485,108 @@ impl Synchroniser {
         self.frames.len()
     }
 
-    /// Adds one odometry sample; samples must come in time order.
+    /// Adds one odometry sample, judged against the receiver's clock and the odometry history.
     pub fn push_odometry(&mut self, odometry: &Odometry) {
+        let stamp_ns = odometry.stamp_ns;
         let Ok(pose) = isometry_from_pose(&odometry.pose) else {
             self.counters.count(DropReason::OdometryBadPose);
+            self.odometry_refused(stamp_ns);
             return;
         };
-        if self.odometry.back().is_some_and(|(t, _)| odometry.stamp_ns <= *t) {
-            self.counters.count(DropReason::OdometryTimeBackwards);
-            return;
+        let position_m = Some(pose.translation.vector);
+        let newest = self.odometry.back();
+        let behind = newest.is_some_and(|(t, _)| stamp_ns <= *t);
+        let reachable = newest.is_none_or(|(t, p)| {
+            self.limits
+                .reachable(Some(p.translation.vector), position_m, stamp_ns - *t)
+        });
+        let fit = self.limits.fit(stamp_ns, newest.map(|(t, _)| *t), reachable);
+        let counters = TimeCounters {
+            resets: &mut self.counters.odometry_history_resets,
+            conflicts: &mut self.counters.odometry_publisher_conflicts,
+        };
+        let received_ns = self.clock.now_ns();
+        match self
+            .odometry_time
+            .judge(stamp_ns, received_ns, fit, position_m, &self.limits, counters)
+        {
+            Verdict::Fits => {}
+            Verdict::Ahead => return self.counters.count(DropReason::OdometryAhead),
+            Verdict::Foreign if behind => return self.counters.count(DropReason::OdometryTimeBackwards),
+            Verdict::Foreign => return self.counters.count(DropReason::OdometryJump),
+            Verdict::Reset => self.odometry.clear(),
         }
         if self.odometry.len() >= self.config.odometry_capacity.max(2) {
             self.odometry.pop_front();
         }
-        self.odometry.push_back((odometry.stamp_ns, pose));
+        self.odometry.push_back((stamp_ns, pose));
     }
 
-    /// Adds a frame that arrived at `now_ns` (arrival clock).
-    pub fn push_frame(&mut self, frame: RgbdFrame, now_ns: i64) {
-        let key = (frame.sequence, frame.stamp_ns);
-        if let Some((sequence, stamp)) = self.last_passed {
-            if frame.sequence == sequence || frame.stamp_ns == stamp {
-                self.counters.count(DropReason::FrameDuplicate);
-                return;
-            }
-            if frame.stamp_ns < stamp {
-                self.counters.count(DropReason::FrameOutOfOrder);
-                return;
+    /// A new frame history: what waits belongs to the old one and goes, counted as out of order.
+    fn restart_frames(&mut self) {
+        for _ in self.frames.drain(..) {
+            self.counters.count(DropReason::FrameOutOfOrder);
+        }
+        for _ in self.detections.drain(..) {
+            self.counters.count(DropReason::DetectionsOrphaned);
+        }
+        self.last_passed = None;
+    }
+
+    /// Marks the frames an odometry sample refused at `stamp_ns` would have placed.
+    fn odometry_refused(&mut self, stamp_ns: i64) {
+        self.odometry_refused_ns = Some(stamp_ns);
+        let gap = self.config.max_odometry_gap_ns;
+        for p in &mut self.frames {
+            if would_place(p.frame.stamp_ns, stamp_ns, gap) {
+                p.odometry_refused = true;
             }
         }
-        if self.frames.iter().any(|p| p.frame.sequence == key.0) {
+    }
+
+    /// Adds a frame that arrived at `now_ns` (arrival clock), judged against the receiver's clock and the
+    /// frames passed on.
+    pub fn push_frame(&mut self, frame: RgbdFrame, now_ns: i64) {
+        if let Some((sequence, stamp)) = self.last_passed
+            && (frame.sequence == sequence || frame.stamp_ns == stamp)
+        {
             self.counters.count(DropReason::FrameDuplicate);
             return;
+        }
+        if self.frames.iter().any(|p| p.frame.sequence == frame.sequence) {
+            self.counters.count(DropReason::FrameDuplicate);
+            return;
+        }
+        let fit = self
+            .limits
+            .fit(frame.stamp_ns, self.last_passed.map(|(_, t)| t), true);
+        let counters = TimeCounters {
+            resets: &mut self.counters.frame_history_resets,
+            conflicts: &mut self.counters.frame_publisher_conflicts,
+        };
+        let received_ns = self.clock.now_ns();
+        match self
+            .frame_time
+            .judge(frame.stamp_ns, received_ns, fit, None, &self.limits, counters)
+        {
+            Verdict::Fits => {}
+            Verdict::Ahead => return self.counters.count(DropReason::FrameAhead),
+            Verdict::Foreign => return self.counters.count(DropReason::FrameOutOfOrder),
+            Verdict::Reset => self.restart_frames(),
         }
         if self.frames.len() >= self.config.max_pending_frames.max(1) {
             self.drop_front_frame(DropReason::FrameQueueFull);
         }
         // Keep capture order even if frames arrive reordered.
         let at = self.frames.partition_point(|p| p.frame.stamp_ns < frame.stamp_ns);
+        let odometry_refused = self
+            .odometry_refused_ns
+            .is_some_and(|t| would_place(frame.stamp_ns, t, self.config.max_odometry_gap_ns));
         let mut pending = PendingFrame {
             frame,
             detections: None,
             arrived_ns: now_ns,
+            odometry_refused,
         };
         if let Some(i) = self
             .detections
@@ -260,7 +597,6 @@ impl Synchroniser {
         }
         self.frames.insert(at, pending);
     }
-
     /// Adds detections that arrived at `now_ns`.
     pub fn push_detections(&mut self, detections: Detections, _now_ns: i64) {
         if let Some(p) = self.frames.iter_mut().find(|p| matches(&p.frame, &detections)) {
@@ -294,11 +630,21 @@ impl Synchroniser {
             let expired = now_ns.saturating_sub(front.arrived_ns) > self.config.deadline_ns;
             match self.pose_at(front.frame.stamp_ns) {
                 PoseAt::Never(reason) => {
+                    let reason = if front.odometry_refused && reason == DropReason::FrameOdometryGap {
+                        DropReason::FrameOdometryRefused
+                    } else {
+                        reason
+                    };
                     self.drop_front_frame(reason);
                     continue;
                 }
                 PoseAt::Wait if expired => {
-                    self.drop_front_frame(DropReason::FrameOdometryLate);
+                    let reason = if front.odometry_refused {
+                        DropReason::FrameOdometryRefused
+                    } else {
+                        DropReason::FrameOdometryLate
+                    };
+                    self.drop_front_frame(reason);
                     continue;
                 }
                 PoseAt::Wait => return None,
@@ -375,6 +721,12 @@ impl Synchroniser {
         }
         PoseAt::Ready(interpolate(&p0, &p1, (stamp_ns - t0) as f64 / (t1 - t0) as f64))
     }
+}
+
+/// Whether an odometry sample at `odometry_ns` is one a frame at `frame_ns` needs: at or after it, within
+/// the largest gap a pose is interpolated across.
+fn would_place(frame_ns: i64, odometry_ns: i64, max_gap_ns: i64) -> bool {
+    (frame_ns..=frame_ns.saturating_add(max_gap_ns)).contains(&odometry_ns)
 }
 
 fn matches(frame: &RgbdFrame, detections: &Detections) -> bool {
@@ -553,6 +905,285 @@ mod tests {
         s.push_detections(dets(1, 50 * MS), 0);
         assert!(s.poll(0).is_none());
         assert_eq!(s.counters().dropped(DropReason::FrameOlderThanOdometry), 1);
+    }
+
+    // ---- Time: stamps against the receiver's clock, jumps, a second publisher ----
+
+    /// The receiver's clock, set by the test.
+    #[derive(Debug, Clone, Default)]
+    struct TestClock(std::sync::Arc<std::sync::atomic::AtomicI64>);
+
+    impl TestClock {
+        fn set(&self, ns: i64) {
+            self.0.store(ns, std::sync::atomic::Ordering::Relaxed);
+        }
+    }
+
+    impl Clock for TestClock {
+        fn now_ns(&self) -> i64 {
+            self.0.load(std::sync::atomic::Ordering::Relaxed)
+        }
+    }
+
+    /// Receiver time at the start of each scenario, ns since the epoch.
+    const T0: i64 = 1_700_000_000_000_000_000;
+    const DAY: i64 = 86_400_000_000_000;
+
+    fn timed(clock: &TestClock) -> Synchroniser {
+        Synchroniser::with_clock(SyncConfig::default(), Box::new(clock.clone()))
+    }
+
+    /// A robot publishing odometry at 100 Hz and frames with detections at 10 Hz over receiver time
+    /// [from_ns, to_ns), each stamped `stamp_offset_ns` away from the receiver's clock, at x = `x_m`.
+    /// Returns the frames fused.
+    struct Robot {
+        sequence: i64,
+        fused: Vec<Synced>,
+    }
+
+    impl Robot {
+        fn new() -> Self {
+            Self {
+                sequence: 0,
+                fused: Vec::new(),
+            }
+        }
+
+        fn drive(
+            &mut self,
+            s: &mut Synchroniser,
+            clock: &TestClock,
+            from_ns: i64,
+            to_ns: i64,
+            stamp_offset_ns: i64,
+            x_m: f64,
+        ) -> usize {
+            let before = self.fused.len();
+            let mut t = from_ns;
+            while t < to_ns {
+                clock.set(T0 + t);
+                let stamp = T0 + t + stamp_offset_ns;
+                s.push_odometry(&odom(stamp, x_m));
+                if t % (100 * MS) == 0 {
+                    self.sequence += 1;
+                    s.push_frame(frame(self.sequence, stamp), t);
+                    s.push_detections(dets(self.sequence, stamp), t);
+                }
+                while let Some(x) = s.poll(t) {
+                    self.fused.push(x);
+                }
+                t += 10 * MS;
+            }
+            self.fused.len() - before
+        }
+    }
+
+    #[test]
+    fn an_odometry_sample_a_day_ahead_does_not_stop_fusion() {
+        let clock = TestClock::default();
+        let mut s = timed(&clock);
+        let mut robot = Robot::new();
+        assert!(robot.drive(&mut s, &clock, 0, 1_000 * MS, 0, 0.0) >= 9);
+        s.push_odometry(&odom(T0 + 1_000 * MS + DAY, 0.0));
+        let after = robot.drive(&mut s, &clock, 1_000 * MS, 3_000 * MS, 0, 0.0);
+        assert!(after >= 19, "{after} frames fused after the stamp a day ahead");
+        let c = s.counters();
+        assert_eq!(c.dropped(DropReason::OdometryAhead), 1, "dropped, never adopted");
+        assert_eq!(c.dropped(DropReason::OdometryTimeBackwards), 0);
+        assert_eq!(
+            (c.odometry_history_resets, c.odometry_publisher_conflicts),
+            (0, 0)
+        );
+    }
+
+    #[test]
+    fn a_frame_a_day_ahead_does_not_stop_fusion() {
+        let clock = TestClock::default();
+        let mut s = timed(&clock);
+        let mut robot = Robot::new();
+        assert!(robot.drive(&mut s, &clock, 0, 1_000 * MS, 0, 0.0) >= 9);
+        robot.sequence += 1;
+        s.push_frame(frame(robot.sequence, T0 + 1_000 * MS + DAY), 1_000 * MS);
+        s.push_detections(dets(robot.sequence, T0 + 1_000 * MS + DAY), 1_000 * MS);
+        let after = robot.drive(&mut s, &clock, 1_000 * MS, 3_000 * MS, 0, 0.0);
+        assert!(after >= 19, "{after} frames fused after the frame a day ahead");
+        let c = s.counters();
+        assert_eq!(c.dropped(DropReason::FrameAhead), 1);
+        assert_eq!(c.dropped(DropReason::FrameOutOfOrder), 0);
+        assert_eq!(
+            c.dropped(DropReason::DetectionsOrphaned),
+            0,
+            "its detections wait, then go with age"
+        );
+        assert_eq!(c.frame_history_resets, 0);
+    }
+
+    #[test]
+    fn a_log_from_a_minute_earlier_takes_over_after_consistent_messages() {
+        let clock = TestClock::default();
+        let mut s = timed(&clock);
+        let mut robot = Robot::new();
+        assert!(robot.drive(&mut s, &clock, 0, 1_000 * MS, 0, 0.0) >= 9);
+        // Every input now comes from a log recorded a minute earlier.
+        let after = robot.drive(&mut s, &clock, 1_000 * MS, 4_000 * MS, -60_000 * MS, 0.0);
+        assert!(after >= 20, "{after} frames of the earlier log fused");
+        let c = s.counters();
+        assert_eq!((c.odometry_history_resets, c.frame_history_resets), (1, 1));
+        let n = u64::from(SyncConfig::default().reset_after_messages) - 1;
+        assert_eq!(
+            c.dropped(DropReason::OdometryTimeBackwards),
+            n,
+            "the messages before the reset"
+        );
+        assert!(c.dropped(DropReason::FrameOutOfOrder) >= n);
+        assert_eq!(
+            c.odometry_publisher_conflicts, 0,
+            "one switch is not two publishers"
+        );
+    }
+
+    #[test]
+    fn a_stream_running_faster_than_the_receiver_clock_is_not_ahead() {
+        // A simulator stepping 0.1 s of stamps per 40 ms of receiver time (2.5 times real time), for 20 s
+        // of stamps.
+        let clock = TestClock::default();
+        let mut s = timed(&clock);
+        let mut fused = 0;
+        for k in 0..2_000i64 {
+            clock.set(T0 + k * 4 * MS);
+            s.push_odometry(&odom(T0 + k * 10 * MS, 0.0));
+            if k % 10 == 5 {
+                s.push_frame(frame(k, T0 + k * 10 * MS), k * 4 * MS);
+                s.push_detections(dets(k, T0 + k * 10 * MS), k * 4 * MS);
+            }
+            while s.poll(k * 4 * MS).is_some() {
+                fused += 1;
+            }
+        }
+        assert!(fused >= 199, "{fused} of 200 fused");
+        assert_eq!(s.counters().frames_dropped(), 0);
+        assert_eq!(s.counters().dropped(DropReason::OdometryAhead), 0);
+    }
+
+    #[test]
+    fn a_stream_already_ahead_when_the_receiver_starts_is_taken_after_consistent_messages() {
+        let clock = TestClock::default();
+        let mut s = timed(&clock);
+        let mut robot = Robot::new();
+        let fused = robot.drive(&mut s, &clock, 0, 2_000 * MS, 60_000 * MS, 0.0);
+        assert!(fused >= 10, "{fused} frames fused");
+        let c = s.counters();
+        assert_eq!((c.odometry_history_resets, c.frame_history_resets), (1, 1));
+        assert_eq!(c.dropped(DropReason::OdometryAhead), 4);
+    }
+
+    #[test]
+    fn a_teleport_starts_a_new_odometry_history() {
+        let clock = TestClock::default();
+        let mut s = timed(&clock);
+        let mut robot = Robot::new();
+        assert!(robot.drive(&mut s, &clock, 0, 1_000 * MS, 0, 0.0) >= 9);
+        let after = robot.drive(&mut s, &clock, 1_000 * MS, 3_000 * MS, 0, 50.0);
+        assert!(after >= 17, "{after} frames fused after the teleport");
+        assert!(robot.fused.iter().all(|x| {
+            let x_m = x.odom_from_base.translation.vector.x;
+            x_m == 0.0 || x_m == 50.0
+        }));
+        let c = s.counters();
+        assert_eq!(c.odometry_history_resets, 1);
+        assert_eq!(c.dropped(DropReason::OdometryJump), 4);
+    }
+
+    #[test]
+    fn a_bad_odometry_pose_drops_its_frame_under_one_reason() {
+        let mut s = sync();
+        s.push_odometry(&odom(0, 0.0));
+        s.push_frame(frame(1, 50 * MS), 0);
+        s.push_detections(dets(1, 50 * MS), 0);
+        s.push_odometry(&odom(100 * MS, f64::NAN));
+        assert!(s.poll(600 * MS).is_none());
+        assert_eq!(s.counters().dropped(DropReason::OdometryBadPose), 1);
+        assert_eq!(s.counters().frames_dropped(), 1);
+        assert_eq!(
+            s.counters().dropped(DropReason::FrameOdometryLate),
+            0,
+            "odometry after the frame came; it was refused, not late"
+        );
+        assert_eq!(s.counters().dropped(DropReason::FrameOdometryRefused), 1);
+    }
+
+    #[test]
+    fn a_second_odometry_publisher_elsewhere_does_not_move_the_robot() {
+        let clock = TestClock::default();
+        let mut s = timed(&clock);
+        let mut fused = Vec::new();
+        // Publisher A (the robot, at x = 0, with frames 7 ms after its samples) and B (another simulator
+        // at x = 20 m, 5 ms after A's samples) interleave with stamps on the same clock.
+        for k in 0..200 {
+            let t = k * 10 * MS;
+            clock.set(T0 + t);
+            s.push_odometry(&odom(T0 + t, 0.0));
+            s.push_odometry(&odom(T0 + t + 5 * MS, 20.0));
+            if k % 10 == 0 {
+                s.push_frame(frame(k, T0 + t + 7 * MS), t);
+                s.push_detections(dets(k, T0 + t + 7 * MS), t);
+            }
+            while let Some(x) = s.poll(t) {
+                fused.push(x);
+            }
+        }
+        assert!(fused.len() >= 15, "{} frames fused", fused.len());
+        for x in &fused {
+            let x_m = x.odom_from_base.translation.vector.x;
+            assert!(
+                x_m.abs() < 1e-9,
+                "frame {} fused at x = {x_m} m",
+                x.frame.sequence
+            );
+        }
+        let c = s.counters();
+        assert_eq!(c.dropped(DropReason::OdometryJump), 200, "every sample of B");
+        assert!(c.odometry_publisher_conflicts >= 199, "{c:?}");
+        assert_eq!(c.odometry_history_resets, 0);
+        assert_eq!(
+            s.counters().time_events()[2],
+            ("odometry_publisher_conflicts", c.odometry_publisher_conflicts)
+        );
+    }
+
+    #[test]
+    fn interleaved_frames_from_an_older_time_line_are_a_conflict() {
+        let clock = TestClock::default();
+        let mut s = timed(&clock);
+        let mut robot = Robot::new();
+        let mut t = 0;
+        while t < 2_000 * MS {
+            robot.drive(&mut s, &clock, t, t + 100 * MS, 0, 0.0);
+            // A second camera replaying a log from a minute earlier on the same channel.
+            s.push_frame(frame(10_000 + t / MS, T0 + t - 60_000 * MS), t);
+            t += 100 * MS;
+        }
+        assert!(robot.fused.len() >= 18, "{} fused", robot.fused.len());
+        let c = s.counters();
+        assert!(c.frame_publisher_conflicts >= 18, "{c:?}");
+        assert_eq!(c.frame_history_resets, 0);
+    }
+
+    #[test]
+    fn one_stray_old_message_is_dropped_and_is_not_a_conflict() {
+        let clock = TestClock::default();
+        let mut s = timed(&clock);
+        let mut robot = Robot::new();
+        robot.drive(&mut s, &clock, 0, 1_000 * MS, 0, 0.0);
+        s.push_odometry(&odom(T0 + 1_000 * MS - 60_000 * MS, 0.0));
+        let after = robot.drive(&mut s, &clock, 1_000 * MS, 2_000 * MS, 0, 0.0);
+        assert!(after >= 9);
+        let c = s.counters();
+        assert_eq!(c.dropped(DropReason::OdometryTimeBackwards), 1);
+        assert_eq!(
+            (c.odometry_publisher_conflicts, c.odometry_history_resets),
+            (0, 0)
+        );
     }
 
     proptest! {
