@@ -7,10 +7,21 @@
 //!
 //! Bounds, all checked before allocating:
 //! - `payload_size` above [`ReassemblyConfig::max_message_bytes`] is dropped;
-//! - an in-flight message costs `payload_size + 8 × n_fragments` bytes; the sum stays at or under
-//!   [`ReassemblyConfig::budget_bytes`] and the count at or under [`ReassemblyConfig::max_in_flight`],
-//!   the oldest incomplete message being evicted to make room.
+//! - a message costs what it holds, never what it claims: the bytes of the fragments received (the run
+//!   from offset 0 in one buffer that grows geometrically as data arrives, so at most twice what it
+//!   holds and never more than the payload can still need; fragments beyond a gap each in their own)
+//!   plus 16 bytes of bookkeeping per fragment received (numbers are kept in a sorted set, not a slot per
+//!   announced fragment). So the work and memory a datagram causes are bounded by the bytes it carries:
+//!   a 22-byte datagram announcing a 16 MiB message costs 16 bytes, not 16 MiB of zeroing. A whole
+//!   message never costs more than `payload_size + 16 × n_fragments`, the bound the budget is checked
+//!   against.
+//! - the sum stays at or under [`ReassemblyConfig::budget_bytes`] and the count at or under
+//!   [`ReassemblyConfig::max_in_flight`]. To make room, messages that have not shown progress (one
+//!   fragment carrying under 1 KiB: an announcement) go first, then the one whose last fragment is
+//!   oldest: a flood of fresh announcements from many senders evicts its own announcements, never a
+//!   message whose fragments carry data and keep arriving.
 
+use std::collections::{BTreeMap, BTreeSet};
 use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4};
 
 use crate::wire::{self, Datagram, DropReason, FragmentHeader};
@@ -170,20 +181,110 @@ pub enum Outcome<'a> {
     Dropped(DropReason),
 }
 
-const MISSING: u32 = u32::MAX;
-/// Bookkeeping bytes per fragment slot, charged to the budget.
-const SLOT_BYTES: usize = size_of::<(u32, u32)>();
+/// Bookkeeping bytes per fragment held, charged to the budget (its number in the set, and its offset and
+/// buffer while it waits beyond a gap).
+const FRAGMENT_BYTES: usize = 16;
+/// Data a single fragment must carry for its message to count as progressing (see [`Reassembler`]'s
+/// eviction): more than a bare announcement's.
+const PROGRESS_BYTES: usize = 1024;
+
+#[derive(Debug, Default)]
+struct Collecting {
+    channel: Option<String>,
+    /// The payload from offset 0, as far as it is contiguous.
+    prefix: Vec<u8>,
+    /// Bytes charged for `prefix` (its reserved capacity).
+    prefix_charged: usize,
+    /// Fragments past a gap, by offset; never overlapping each other or the prefix.
+    beyond: BTreeMap<u32, Vec<u8>>,
+    beyond_bytes: usize,
+    /// Fragment numbers received.
+    numbers: BTreeSet<u16>,
+}
+
+impl Collecting {
+    /// Whether the message has shown progress: two fragments, or data beyond what an announcement carries.
+    fn progressed(&self) -> bool {
+        self.numbers.len() >= 2 || self.prefix.len() + self.beyond_bytes >= PROGRESS_BYTES
+    }
+
+    /// Whether `offset..offset + len` overlaps a range already held.
+    fn overlaps(&self, offset: u32, len: usize) -> bool {
+        let (start, end) = (offset as usize, offset as usize + len);
+        if len == 0 {
+            return false;
+        }
+        if start < self.prefix.len() {
+            return true;
+        }
+        let before = self
+            .beyond
+            .range(..=offset)
+            .next_back()
+            .is_some_and(|(o, d)| *o as usize + d.len() > start);
+        let after = self
+            .beyond
+            .range(offset..)
+            .next()
+            .is_some_and(|(o, _)| (*o as usize) < end);
+        before || after
+    }
+
+    /// Cost after storing `data` at `offset` (not overlapping), with the prefix reserve that would take.
+    fn cost_after(&self, offset: u32, data: &[u8], payload_size: usize) -> (usize, usize) {
+        let numbers = (self.numbers.len() + 1) * FRAGMENT_BYTES;
+        if offset as usize != self.prefix.len() {
+            return (
+                self.prefix_charged + self.beyond_bytes + data.len() + numbers,
+                self.prefix_charged,
+            );
+        }
+        // Appending: the prefix swallows the fragments it reaches.
+        let mut end = self.prefix.len() + data.len();
+        let mut swallowed = 0;
+        for (o, d) in self.beyond.range(end as u32..) {
+            if *o as usize != end {
+                break;
+            }
+            end += d.len();
+            swallowed += d.len();
+        }
+        let beyond_after = self.beyond_bytes - swallowed;
+        // Grow geometrically, but never reserve more than the payload can still need: the prefix and the
+        // fragments beyond together hold at most `payload_size` bytes.
+        let reserve = if end <= self.prefix_charged {
+            self.prefix_charged
+        } else {
+            end.max(self.prefix_charged * 2).min(payload_size - beyond_after)
+        };
+        (reserve + beyond_after + numbers, reserve)
+    }
+
+    fn store(&mut self, number: u16, offset: u32, data: &[u8], reserve: usize) {
+        self.numbers.insert(number);
+        if data.is_empty() {
+            return;
+        }
+        if offset as usize != self.prefix.len() {
+            self.beyond.insert(offset, data.to_vec());
+            self.beyond_bytes += data.len();
+            return;
+        }
+        if reserve > self.prefix.capacity() {
+            self.prefix.reserve_exact(reserve - self.prefix.len());
+        }
+        self.prefix_charged = reserve;
+        self.prefix.extend_from_slice(data);
+        while let Some(next) = self.beyond.remove(&(self.prefix.len() as u32)) {
+            self.beyond_bytes -= next.len();
+            self.prefix.extend_from_slice(&next);
+        }
+    }
+}
 
 #[derive(Debug)]
 enum State {
-    Collecting {
-        channel: Option<String>,
-        payload: Vec<u8>,
-        /// Per fragment number: (offset, length), or `MISSING`.
-        slots: Vec<(u32, u32)>,
-        received: usize,
-        bytes_received: u64,
-    },
+    Collecting(Collecting),
     /// Fragment 0 named a channel nobody wants: later fragments are ignored without buffering.
     Ignored,
 }
@@ -195,7 +296,8 @@ struct InFlight {
     payload_size: u32,
     n_fragments: u16,
     cost_bytes: usize,
-    age: u64,
+    /// When a fragment was last stored (a tick of the reassembler's counter): eviction goes by this.
+    last_progress: u64,
     state: State,
 }
 
@@ -204,7 +306,7 @@ struct InFlight {
 pub struct Reassembler {
     config: ReassemblyConfig,
     in_flight: Vec<InFlight>,
-    next_age: u64,
+    tick: u64,
     stats: ReassemblyStats,
 }
 
@@ -228,7 +330,7 @@ impl Reassembler {
         Ok(Self {
             config,
             in_flight: Vec::with_capacity(config.max_in_flight),
-            next_age: 0,
+            tick: 0,
             stats: ReassemblyStats::default(),
         })
     }
@@ -331,21 +433,13 @@ impl Reassembler {
         };
 
         let entry = &mut self.in_flight[index];
-        let State::Collecting {
-            channel: stored_channel,
-            payload,
-            slots,
-            received,
-            bytes_received,
-        } = &mut entry.state
-        else {
+        let State::Collecting(collecting) = &mut entry.state else {
             return Outcome::NotWanted;
         };
-        let slot = &mut slots[usize::from(header.fragment_no)];
-        if slot.0 != MISSING {
+        if collecting.numbers.contains(&header.fragment_no) {
             return Outcome::Dropped(DropReason::DuplicateFragment);
         }
-        if *bytes_received + data.len() as u64 > payload_size as u64 {
+        if collecting.overlaps(header.fragment_offset, data.len()) {
             self.remove(index, None);
             return Outcome::Dropped(DropReason::Overlap);
         }
@@ -356,19 +450,26 @@ impl Reassembler {
                 self.stats.not_wanted += 1;
                 return Outcome::NotWanted;
             }
-            *stored_channel = Some(name.to_owned());
+            collecting.channel = Some(name.to_owned());
         }
-        let offset = header.fragment_offset as usize;
-        payload[offset..offset + data.len()].copy_from_slice(data);
-        *slot = (header.fragment_offset, data.len() as u32);
-        *received += 1;
-        *bytes_received += data.len() as u64;
-        if *received < usize::from(header.n_fragments) {
+        let (cost_after, reserve) = collecting.cost_after(header.fragment_offset, data, payload_size);
+        let index = self.make_room(index, cost_after);
+        let entry = &mut self.in_flight[index];
+        let State::Collecting(collecting) = &mut entry.state else {
+            return Outcome::NotWanted;
+        };
+        collecting.store(header.fragment_no, header.fragment_offset, data, reserve);
+        self.stats.bytes_in_use = self.stats.bytes_in_use - entry.cost_bytes + cost_after;
+        self.stats.peak_bytes_in_use = self.stats.peak_bytes_in_use.max(self.stats.bytes_in_use);
+        entry.cost_bytes = cost_after;
+        self.tick += 1;
+        entry.last_progress = self.tick;
+        if collecting.numbers.len() < usize::from(header.n_fragments) {
             return Outcome::Pending;
         }
-        let coherent = *bytes_received == payload_size as u64 && covers_exactly(slots, payload_size);
-        let channel = stored_channel.take();
-        let payload = std::mem::take(payload);
+        let coherent = collecting.prefix.len() == payload_size && collecting.beyond.is_empty();
+        let channel = collecting.channel.take();
+        let payload = std::mem::take(&mut collecting.prefix);
         self.remove(index, None);
         match (coherent, channel) {
             (true, Some(channel)) => {
@@ -383,43 +484,60 @@ impl Reassembler {
         }
     }
 
-    /// Opens an in-flight message, evicting the oldest ones until it fits; `None` if it never can.
+    /// Opens an in-flight message, evicting the least recently progressing one if every buffer is taken;
+    /// `None` if the message could never fit the byte budget.
     fn open(&mut self, source: SocketAddr, header: FragmentHeader) -> Option<usize> {
         let cost = message_cost(header.payload_size as usize, usize::from(header.n_fragments));
         if cost > self.config.budget_bytes {
             return None;
         }
-        while self.in_flight.len() >= self.config.max_in_flight
-            || self.stats.bytes_in_use + cost > self.config.budget_bytes
-        {
-            let oldest = self
-                .in_flight
-                .iter()
-                .enumerate()
-                .min_by_key(|(_, m)| m.age)
-                .map(|(i, _)| i)?;
-            self.remove(oldest, Some(DropReason::EvictedIncomplete));
+        while self.in_flight.len() >= self.config.max_in_flight {
+            let stalest = self.stalest(None)?;
+            self.remove(stalest, Some(DropReason::EvictedIncomplete));
         }
-        let n = usize::from(header.n_fragments);
+        self.tick += 1;
         self.in_flight.push(InFlight {
             source,
             seqno: header.seqno,
             payload_size: header.payload_size,
             n_fragments: header.n_fragments,
-            cost_bytes: cost,
-            age: self.next_age,
-            state: State::Collecting {
-                channel: None,
-                payload: vec![0; header.payload_size as usize],
-                slots: vec![(MISSING, 0); n],
-                received: 0,
-                bytes_received: 0,
-            },
+            cost_bytes: 0,
+            last_progress: self.tick,
+            state: State::Collecting(Collecting::default()),
         });
-        self.next_age += 1;
-        self.stats.bytes_in_use += cost;
-        self.stats.peak_bytes_in_use = self.stats.peak_bytes_in_use.max(self.stats.bytes_in_use);
         Some(self.in_flight.len() - 1)
+    }
+
+    /// Evicts the least recently progressing other messages until the message at `index` can cost
+    /// `cost_after` within the budget; returns its index (which eviction may move).
+    fn make_room(&mut self, mut index: usize, cost_after: usize) -> usize {
+        let own = self.in_flight[index].cost_bytes;
+        while self.stats.bytes_in_use - own + cost_after > self.config.budget_bytes {
+            let Some(stalest) = self.stalest(Some(index)) else {
+                break;
+            };
+            let last = self.in_flight.len() - 1;
+            self.remove(stalest, Some(DropReason::EvictedIncomplete));
+            // swap_remove moved the last entry into the hole.
+            if index == last {
+                index = stalest;
+            }
+        }
+        index
+    }
+
+    /// The in-flight message to evict first, other than `except`: one that has not progressed (an
+    /// announcement) before one that has, then the one whose last fragment is oldest.
+    fn stalest(&self, except: Option<usize>) -> Option<usize> {
+        self.in_flight
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| Some(*i) != except)
+            .min_by_key(|(_, m)| {
+                let progressed = matches!(&m.state, State::Collecting(c) if c.progressed());
+                (progressed, m.last_progress)
+            })
+            .map(|(i, _)| i)
     }
 
     fn release_bytes(&mut self, index: usize) {
@@ -431,29 +549,16 @@ impl Reassembler {
     fn remove(&mut self, index: usize, reason: Option<DropReason>) {
         self.release_bytes(index);
         let entry = self.in_flight.swap_remove(index);
-        if let (Some(reason), State::Collecting { .. }) = (reason, &entry.state) {
+        if let (Some(reason), State::Collecting(_)) = (reason, &entry.state) {
             self.stats.drops.record(reason);
         }
         self.stats.in_flight = self.in_flight.len();
     }
 }
 
+/// The most a message of `payload_size` bytes in `n_fragments` fragments can cost when whole.
 fn message_cost(payload_size: usize, n_fragments: usize) -> usize {
-    payload_size.saturating_add(n_fragments.saturating_mul(SLOT_BYTES))
-}
-
-/// Whether the fragments' ranges tile `0..payload_size` without overlap or gap.
-fn covers_exactly(slots: &[(u32, u32)], payload_size: usize) -> bool {
-    let mut ranges = slots.to_vec();
-    ranges.sort_unstable();
-    let mut next = 0u64;
-    for (offset, len) in ranges {
-        if u64::from(offset) != next {
-            return false;
-        }
-        next += u64::from(len);
-    }
-    next == payload_size as u64
+    payload_size.saturating_add(n_fragments.saturating_mul(FRAGMENT_BYTES))
 }
 
 #[cfg(test)]
@@ -545,6 +650,66 @@ mod tests {
         );
         assert_eq!(r.stats().not_wanted, 1);
         assert_eq!(r.stats().drops.total(), 0);
+    }
+
+    /// A fragment 0 of 65,535 claiming 16 MiB, with no data: what a hostile sender sends.
+    fn announcement(seqno: u32) -> Vec<u8> {
+        let mut d = Vec::new();
+        d.extend_from_slice(&wire::MAGIC_LONG.to_be_bytes());
+        d.extend_from_slice(&seqno.to_be_bytes());
+        d.extend_from_slice(&(16u32 << 20).to_be_bytes());
+        d.extend_from_slice(&0u32.to_be_bytes());
+        d.extend_from_slice(&0u16.to_be_bytes());
+        d.extend_from_slice(&u16::MAX.to_be_bytes());
+        d.extend_from_slice(b"X\0");
+        d
+    }
+
+    fn sender(port: u16) -> SocketAddr {
+        SocketAddr::V4(SocketAddrV4::new(Ipv4Addr::LOCALHOST, port))
+    }
+
+    #[test]
+    fn an_announcement_costs_the_bytes_it_carries_not_the_size_it_claims() {
+        let mut r = Reassembler::new(ReassemblyConfig::default()).unwrap();
+        assert_eq!(r.push(&announcement(1)), Outcome::Pending);
+        assert_eq!(r.stats().in_flight, 1);
+        assert!(
+            r.stats().bytes_in_use <= 16,
+            "a 22-byte datagram holds {} bytes",
+            r.stats().bytes_in_use
+        );
+    }
+
+    #[test]
+    fn announcements_from_many_senders_cannot_evict_a_message_in_progress() {
+        let config = ReassemblyConfig {
+            max_in_flight: 4,
+            ..ReassemblyConfig::default()
+        };
+        let mut r = Reassembler::new(config).unwrap();
+        let frame: Vec<u8> = (0..1_536_000u32).map(|i| (i % 251) as u8).collect();
+        let parts = fragments(7, "RGBD", &frame);
+        let mut attacker = 0u16;
+        let mut done = None;
+        for part in &parts {
+            // Between any two fragments of the frame, announcements from fresh senders (more of them
+            // than there are buffers).
+            for _ in 0..5 {
+                attacker += 1;
+                r.push_from(sender(attacker), &announcement(u32::from(attacker)), &mut |_| {
+                    true
+                });
+            }
+            if let Outcome::Complete(m) = r.push_from(sender(0), part, &mut |_| true) {
+                done = Some(m);
+            }
+        }
+        assert_eq!(done.map(|m| m.payload == frame), Some(true), "{:?}", r.stats());
+        assert!(
+            r.stats().drops.evicted_incomplete > 0,
+            "the announcements evicted each other"
+        );
     }
 
     #[test]

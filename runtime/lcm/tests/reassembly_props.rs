@@ -211,6 +211,42 @@ proptest! {
         prop_assert_eq!(s.datagrams, datagrams.len() as u64);
     }
 
+    /// Announcements (fragment 0 of 65,535 claiming the largest message, no data) from fresh senders,
+    /// any number between consecutive fragments of a real message: the real message still completes, and
+    /// the bytes held never exceed the bytes carried plus 16 per datagram.
+    #[test]
+    fn a_message_in_progress_survives_an_announcement_flood(
+        size in 70_000usize..900_000,
+        floods in proptest::collection::vec(0usize..12, 1..16),
+        seed in any::<u64>(),
+    ) {
+        let payload: Vec<u8> = (0..size).map(|i| (i as u64 ^ seed) as u8).collect();
+        let parts: Vec<Vec<u8>> = wire::datagrams(9, "REAL", &payload).unwrap().map(|d| d.to_vec()).collect();
+        let real = source(0);
+        let mut r = Reassembler::new(CONFIG).unwrap();
+        let (mut carried, mut datagrams, mut attacker) = (0usize, 0usize, 0u16);
+        let mut completed = false;
+        for (i, part) in parts.iter().enumerate() {
+            for _ in 0..floods[i % floods.len()] {
+                attacker = attacker.wrapping_add(1);
+                let from = SocketAddr::V4(SocketAddrV4::new(Ipv4Addr::new(10, 0, 0, 1), attacker));
+                let claim = fragment(u32::from(attacker), CONFIG.max_message_bytes as u32, 0, 0, u16::MAX, Some("X"), &[]);
+                prop_assert_eq!(r.push_from(from, &claim, &mut |_| true), Outcome::Pending);
+                datagrams += 1;
+            }
+            carried += part.len();
+            datagrams += 1;
+            match r.push_from(real, part, &mut |_| true) {
+                Outcome::Complete(m) => completed = m.payload == payload,
+                Outcome::Pending => {}
+                other => return Err(TestCaseError::fail(format!("fragment {i}: {other:?}"))),
+            }
+            check_budget(&r)?;
+            prop_assert!(r.stats().bytes_in_use <= 2 * carried + 16 * datagrams, "{:?}", r.stats());
+        }
+        prop_assert!(completed);
+    }
+
     #[test]
     fn truncated_logs_keep_every_whole_record(
         records in proptest::collection::vec(("[A-Z_]{1,20}", proptest::collection::vec(any::<u8>(), 0..200)), 1..20),
