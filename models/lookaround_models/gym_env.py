@@ -14,10 +14,11 @@ simulator steps still to come.
 Action: the goal in [0, 1]^2 of the policy window (``LookaroundEnv``), or for PPO its pre-sigmoid logits
 (``action="logit"``: the network's Gaussian lives there; the sigmoid is applied here).
 
-Wire protocol: ``runtime/lookaround/src/gym.rs``. Several environments in parallel are several children;
+Wire protocol: ``runtime/gym/src/protocol.rs``. Several environments in parallel are several children;
 ``LookaroundVecEnv`` sends every step before it reads any reply, so the children work at the same time.
 """
 
+import functools
 import json
 import os
 import struct
@@ -30,28 +31,24 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-MAGIC = b"LKGYM001"
-ORIENTATION_BINS = 72
-REWARDS = (
-    "lookaround-entropy",
-    "lookaround-cosine",
-    "lookaround-euclidean",
-    "lookaround-count",
-    "seal",
-    "curiosity",
-    "informative",
-    "coverage",
-)
-"""Names of ``lookaround gym --reward``: Look Around with each disagreement score, then the baselines."""
+MAGIC = b"LKGYM002"
 EPISODE_ENDS = ("truncated", "terminal")
 """How an episode's last step is reported: a time limit, or the task's end."""
-SPLITS = {"train": (0, 1_000_000), "val": (1_000_000, 1_100_000), "test": (1_100_000, 1_200_000)}
-"""Scene-seed ranges of the simulator's splits (``lookaround_sim::SceneSplit``)."""
 MAX_REPLY_BYTES = 1 << 28
 """Largest reply accepted from the child (K = 128 needs 128 KiB of maps plus a small JSON)."""
 
-LOGIT_BOUND = 10.0
-"""Bound of the logit action space (PPO's samples beyond it are clipped before the sigmoid)."""
+SHARED = ("REWARDS", "SPLITS", "LOGIT_BOUND", "ORIENTATION_BINS")
+"""Names and bounds this module shares with Rust. None is copied here: each comes from the hello of
+``lookaround gym`` (``runtime/gym/src/protocol.rs``), read once from the binary on first use
+(``shared()``), and every ``GymProcess`` also reads them from its own child's hello:
+
+- ``REWARDS``: names of ``lookaround gym --reward`` (Look Around with each disagreement score, then the
+  baselines), ``lookaround_gym::RewardKind``;
+- ``SPLITS``: scene-seed ranges ``(first, end)`` of the simulator's splits, ``lookaround_sim::SceneSplit``;
+- ``LOGIT_BOUND``: bound of the logit action space (PPO's samples beyond it are clipped before the
+  sigmoid), ``lookaround_policy::LOGIT_BOUND``;
+- ``ORIENTATION_BINS``: bins of the policy's orientation input, ``lookaround_policy::ORIENTATION_BINS``.
+"""
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -67,6 +64,38 @@ def find_binary() -> Path:
     raise FileNotFoundError(
         "no lookaround binary: run `cargo build --release -p lookaround` or set LOOKAROUND_BIN"
     )
+
+
+def _shared_of(hello: bytes) -> dict[str, Any]:
+    """The shared names and bounds a hello carries after the reward's name, under this module's names."""
+    (name_len,) = struct.unpack_from("<H", hello, 20)
+    at = 22 + name_len
+    (n,) = struct.unpack_from("<I", hello, at)
+    doc = json.loads(hello[at + 4 : at + 4 + n])
+    return {
+        "REWARDS": tuple(doc["rewards"]),
+        "SPLITS": {name: (lo, hi) for name, (lo, hi) in doc["splits"]},
+        "LOGIT_BOUND": float(doc["logit_bound"]),
+        "ORIENTATION_BINS": int(doc["orientation_bins"]),
+    }
+
+
+@functools.cache
+def shared(binary: Path | None = None) -> dict[str, Any]:
+    """``REWARDS``, ``SPLITS``, ``LOGIT_BOUND`` and ``ORIENTATION_BINS`` as ``binary`` (default:
+    ``find_binary()``) states them in its gym hello; the child is started for the hello alone."""
+    gym = GymProcess("lookaround-entropy", binary=binary, episode_steps=1)
+    try:
+        return dict(gym.shared)
+    finally:
+        gym.close()
+
+
+def __getattr__(name: str) -> Any:
+    # The shared names, from the binary on first use (PEP 562), so that Python copies none of them.
+    if name in SHARED:
+        return shared()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class GymError(RuntimeError):
@@ -89,8 +118,6 @@ class GymProcess:
         policy: str | None = None,
         model_path: Path | None = None,
     ):
-        if reward not in REWARDS:
-            raise ValueError(f"unknown reward {reward!r}: expected one of {', '.join(REWARDS)}")
         cmd = [str(binary or find_binary()), "gym", "--reward", reward, "--episode-steps", str(episode_steps)]
         if config is not None:
             cmd += ["--config", str(config)]
@@ -104,6 +131,7 @@ class GymProcess:
             raise GymError(f"{cmd[0]} did not greet with {MAGIC!r}: {hello[:16]!r}")
         self.k, self.episode_steps, self.replan_steps, name_len = struct.unpack_from("<IIIH", hello, 8)
         self.reward = hello[22 : 22 + name_len].decode()
+        self.shared = _shared_of(hello)
 
     def _read_exact(self, n: int) -> bytes:
         data = self.proc.stdout.read(n)
@@ -193,8 +221,6 @@ class LookaroundEnv(gym.Env):
         episode_steps: int = 300,
         episode_end: str = "truncated",
     ):
-        if split not in SPLITS:
-            raise ValueError(f"unknown split {split!r}: expected one of {', '.join(SPLITS)}")
         if action not in ("unit", "logit"):
             raise ValueError(f"unknown action {action!r}: expected unit or logit")
         if episode_end not in EPISODE_ENDS:
@@ -202,16 +228,22 @@ class LookaroundEnv(gym.Env):
             raise ValueError(f"unknown episode_end {episode_end!r}: expected one of {ends}")
         self.split, self.action_kind, self.episode_end = split, action, episode_end
         self.gym = GymProcess(reward, binary=binary, config=config, episode_steps=episode_steps)
+        splits = self.gym.shared["SPLITS"]
+        if split not in splits:
+            self.gym.close()
+            raise ValueError(f"unknown split {split!r}: expected one of {', '.join(splits)}")
+        self.splits = splits
         k = self.gym.k
         self.observation_space = spaces.Dict(
             {
                 "maps": spaces.Box(0.0, 1.0, shape=(2, k, k), dtype=np.float32),
-                "orientation_bin": spaces.Discrete(ORIENTATION_BINS),
+                "orientation_bin": spaces.Discrete(self.gym.shared["ORIENTATION_BINS"]),
                 "time_left": spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32),
             }
         )
         # SB3 wants finite bounds; sigmoid(+-LOGIT_BOUND) is within 5e-5 of the window's edges.
-        low, high = (0.0, 1.0) if action == "unit" else (-LOGIT_BOUND, LOGIT_BOUND)
+        bound = self.gym.shared["LOGIT_BOUND"]
+        low, high = (0.0, 1.0) if action == "unit" else (-bound, bound)
         self.action_space = spaces.Box(low, high, shape=(2,), dtype=np.float32)
 
     def goal_of(self, action: np.ndarray) -> tuple[float, float]:
@@ -224,7 +256,7 @@ class LookaroundEnv(gym.Env):
         super().reset(seed=seed)
         scene_seed = (options or {}).get("scene_seed")
         if scene_seed is None:
-            lo, hi = SPLITS[self.split]
+            lo, hi = self.splits[self.split]
             scene_seed = int(self.np_random.integers(lo, hi))
         self.gym.send_reset(int(scene_seed))
 

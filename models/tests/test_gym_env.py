@@ -110,6 +110,18 @@ def test_rewards_are_the_maps_increments_and_nonzero_where_expected(lookaround_b
         env.close()
 
 
+def test_the_names_shared_with_rust_come_from_the_hello(lookaround_bin):
+    from lookaround_models.gym_env import shared
+    from lookaround_models.policy_net import ORIENTATION_BINS
+
+    names = shared(lookaround_bin)
+    assert names["REWARDS"][0] == "lookaround-entropy" and "coverage" in names["REWARDS"]
+    assert list(names["SPLITS"]) == ["train", "val", "test"] and names["SPLITS"]["test"][0] == TEST_SCENE
+    assert names["LOGIT_BOUND"] == 10.0
+    # The network's orientation embedding is as wide as the bins the child's maps come with.
+    assert names["ORIENTATION_BINS"] == ORIENTATION_BINS
+
+
 def test_every_reward_name_starts_and_the_score_sets_h(lookaround_bin, small_config):
     for reward in REWARDS:
         env = _env(lookaround_bin, small_config, reward=reward, episode_steps=5)

@@ -1,9 +1,32 @@
-//! The daemon's wiring: what joins the ports to the semantic map, the policy and the planner.
+//! The lookaround daemon as a library; the only crate that joins transport and algorithms.
 //!
-//! For: the `lookaround run` process — pairing frames with their detections and poses ([`sync`]),
-//! bounded stages, status. Not for: algorithms (they live in `lookaround_map`, `lookaround_plan` and take
-//! plain data) or wire formats (`lcm_types`, `lookaround_lcm`).
+//! For: `lookaround run` and its siblings — the input half (ports → [`sync`] → [`ingest`] → semantic map,
+//! [`inputs`]), the goal loop ([`navigate`], with the goal sources of [`goals`]), the [`Daemon`] that
+//! publishes GOAL, STATUS and DISAGREEMENT, the frame queue's writer thread ([`recorder`]) and reading
+//! back what it wrote ([`recordings`]), life under systemd ([`service`]), and the simulated robot's side
+//! of the same messages ([`simulated`], the mirror of `ingest`). Not for: algorithms (`lookaround_map`, `lookaround_plan`, `lookaround_policy` take plain
+//! data), wire formats (`lcm_types`, `lookaround_lcm`), or the binary's command line.
+//!
+//! Errors are [`DaemonError`]; frames the map refuses are counted, not raised. Logs go through `tracing`.
 
+pub mod config;
+pub mod daemon;
+pub mod error;
+pub mod goals;
 pub mod ingest;
+pub mod inputs;
+pub mod navigate;
 pub mod pose;
+pub mod recorder;
+pub mod recordings;
+pub mod service;
+pub mod simulated;
 pub mod sync;
+pub mod timing;
+
+pub use config::{DaemonConfig, OnnxConfig, PolicyKind, PortsConfig};
+pub use daemon::{Daemon, DaemonCounters};
+pub use error::DaemonError;
+pub use goals::GoalSource;
+pub use inputs::Inputs;
+pub use navigate::Navigator;

@@ -8,7 +8,7 @@ use std::path::Path;
 
 use anyhow::Context as _;
 use lookaround_daemon::sync::SyncConfig;
-use lookaround_ports::{Binding, LcmBinding};
+use lookaround_daemon::{DaemonConfig, PortsConfig};
 use lookaround_sim::SimConfig;
 use serde::Deserialize;
 
@@ -19,13 +19,13 @@ pub struct Config {
     /// The LCM instance every LCM-bound port shares.
     pub lcm: LcmSection,
     /// Which carrier each port uses.
-    pub ports: PortsSection,
+    pub ports: PortsConfig,
     /// Pairing of frames, detections and odometry.
     pub sync: SyncConfig,
     /// The semantic voxel map.
     pub map: lookaround_map::MapConfig,
     /// Policy, planner, replanning and reporting of `lookaround run`.
-    pub daemon: crate::daemon::DaemonConfig,
+    pub daemon: DaemonConfig,
     /// The simulated robot of `lookaround sim` and `lookaround demo`.
     pub sim: SimConfig,
     /// The frame queue of `lookaround run` (keyframes for the nightly self-training); no `[queue]`
@@ -40,38 +40,6 @@ pub struct LcmSection {
     /// LCM URL, e.g. `udpm://239.255.76.67:7667?ttl=0&recv_buf_size=8388608`. Empty: `LCM_DEFAULT_URL`,
     /// then LCM's default. `file:///path.lcmlog?mode=w` records instead of sending.
     pub url: String,
-}
-
-/// `[ports.*]`: one binding per port; see `lookaround_ports::Binding`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct PortsSection {
-    pub rgbd: Binding,
-    pub odometry: Binding,
-    pub detections: Binding,
-    pub goal: Binding,
-    pub status: Binding,
-    pub disagreement: Binding,
-}
-
-impl Default for PortsSection {
-    fn default() -> Self {
-        let lcm = |channel: &str, depth: usize| {
-            Binding::Lcm(LcmBinding {
-                channel: channel.into(),
-                queue_depth: depth,
-            })
-        };
-        Self {
-            // Frames are big: keep the two freshest; odometry is small and every sample matters.
-            rgbd: lcm("LOOKAROUND_RGBD", 2),
-            odometry: lcm("LOOKAROUND_ODOM", 256),
-            detections: lcm("LOOKAROUND_DETECTIONS", 8),
-            goal: lcm("LOOKAROUND_GOAL", 4),
-            status: lcm("LOOKAROUND_STATUS", 4),
-            disagreement: lcm("LOOKAROUND_DISAGREEMENT", 2),
-        }
-    }
 }
 
 impl Config {

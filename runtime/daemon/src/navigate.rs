@@ -1,157 +1,20 @@
-//! The daemon's goal → plan → step loop as plain data, shared by `lookaround run` (`daemon.rs`, fed by the
-//! ports) and `lookaround gym` (`gym.rs`, fed by the simulator in-process): steps counted from the robot's
-//! motion, cells assumed free where the robot has been, the planner's grid cut from the explored map, when
-//! to replan, and planning to the goal a goal source chose.
+//! The daemon's goal → plan → step loop as plain data, shared by `lookaround run` ([`crate::Daemon`], fed
+//! by the ports) and `lookaround gym` (`lookaround_gym`, fed by the simulator in-process): steps counted
+//! from the robot's motion, cells assumed free where the robot has been, the planner's grid cut from the
+//! explored map, when to replan, and planning to the goal a goal source ([`crate::goals`]) chose.
 //!
-//! The goal sources both use are here too ([`GoalSource`]: the policy network, random goals, frontiers), so
-//! that `run` and `gym --policy` choose goals with the same calls.
-//!
-//! Not for: ports, or messages beyond the GOAL it describes.
+//! The loop reads the map only through its explored grid ([`ExploredView`]), so a test can hand it any
+//! grid. Not for: ports, or messages beyond the GOAL it describes.
 
 use std::f64::consts::{PI, TAU};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use lcm_types::lookaround::Goal;
-use lookaround_map::{CELL_FREE, CELL_OCCUPIED, ExploredView, SemanticMap, TopDownMaps};
-use lookaround_plan::{Cell, FrontierConfig, Grid, Planner, Point2, Pose2, RandomGoals};
-use lookaround_policy::{OnnxPolicy, PolicyInput};
-use rand::{RngExt, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-use rand_distr::StandardNormal;
-use serde::Deserialize;
+use lookaround_map::{CELL_FREE, CELL_OCCUPIED, ExploredView, TopDownMaps};
+use lookaround_plan::{Cell, Grid, Planner, Point2, Pose2};
 
-use crate::daemon::{DaemonConfig, PolicyKind};
-
-/// How the network's goals are taken (`[daemon.onnx]`).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct OnnxConfig {
-    /// Draw each goal from the policy's Gaussian, as in training (PPO's policy is the Gaussian), instead of
-    /// taking its mean. The mean of an untrained or undecided policy is the window's middle, which with
-    /// `[map.topdown] window_follows_agent` is where the robot already is. Needs a model with the
-    /// `goal_logit_std` output.
-    pub sample: bool,
-    /// Seed of the draws; the same seed and maps give the same goals.
-    pub seed: u64,
-}
-
-impl Default for OnnxConfig {
-    fn default() -> Self {
-        Self {
-            sample: true,
-            seed: 0,
-        }
-    }
-}
-
-/// The network and how its goals are taken.
-#[derive(Debug)]
-pub struct OnnxGoals {
-    policy: OnnxPolicy,
-    sample: bool,
-    rng: ChaCha8Rng,
-}
-
-impl OnnxGoals {
-    /// Draws from `seed` from now on (`lookaround gym` gives every episode its seed).
-    pub fn reseed(&mut self, seed: u64) {
-        self.rng = ChaCha8Rng::seed_from_u64(seed);
-    }
-}
-
-/// Where the long-term goals come from: `[daemon] policy` of `lookaround run`, `--policy` of `lookaround gym`.
-pub enum GoalSource {
-    /// The exported policy network on the map's top-down input.
-    Onnx(Box<OnnxGoals>),
-    /// A random reachable goal.
-    Random(Box<RandomGoals>),
-    /// The nearest frontier not near a goal already reached.
-    Frontier(FrontierConfig),
-}
-
-impl std::fmt::Debug for GoalSource {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.kind().name())
-    }
-}
-
-impl GoalSource {
-    /// The source of `kind` configured by `config`; the network is loaded (and its shape checked against
-    /// the map's `k`) here, so a wrong model is an error at start.
-    pub fn open(kind: PolicyKind, config: &DaemonConfig, k: usize) -> anyhow::Result<Self> {
-        Ok(match kind {
-            PolicyKind::Onnx => {
-                let policy = OnnxPolicy::load(&config.model_path, k)?;
-                anyhow::ensure!(
-                    !config.onnx.sample || policy.has_logit_std(),
-                    "policy model {} has no goal_logit_std output to sample goals from: export it again \
-                     (python -m lookaround_models.export_policy) or set [daemon.onnx] sample = false",
-                    config.model_path.display()
-                );
-                GoalSource::Onnx(Box::new(OnnxGoals {
-                    policy,
-                    sample: config.onnx.sample,
-                    rng: ChaCha8Rng::seed_from_u64(config.onnx.seed),
-                }))
-            }
-            PolicyKind::Random => GoalSource::Random(Box::new(RandomGoals::new(config.random.clone()))),
-            PolicyKind::Frontier => GoalSource::Frontier(config.frontier.clone()),
-        })
-    }
-
-    /// Which kind it is.
-    pub fn kind(&self) -> PolicyKind {
-        match self {
-            GoalSource::Onnx(_) => PolicyKind::Onnx,
-            GoalSource::Random(_) => PolicyKind::Random,
-            GoalSource::Frontier(_) => PolicyKind::Frontier,
-        }
-    }
-
-    /// Takes reloaded `[daemon.frontier]` / `[daemon.random]` settings (the network is kept).
-    pub fn reconfigure(&mut self, config: &DaemonConfig) {
-        match self {
-            GoalSource::Frontier(frontier) => frontier.clone_from(&config.frontier),
-            GoalSource::Random(random) => **random = RandomGoals::new(config.random.clone()),
-            GoalSource::Onnx(_) => {}
-        }
-    }
-
-    /// A goal for [`Navigator::replan`]'s `choose`, and the network's inference time when it ran.
-    pub fn choose(
-        &mut self,
-        map: &SemanticMap,
-        grid: &Grid,
-        planner: &Planner,
-        start: Pose2,
-        reached: &[Point2],
-    ) -> anyhow::Result<(Point2, Option<Duration>)> {
-        Ok(match self {
-            GoalSource::Frontier(config) => (
-                lookaround_plan::frontier_goal_avoiding(grid, planner, start, config, reached)?.goal,
-                None,
-            ),
-            GoalSource::Random(random) => (random.next_goal(planner, start)?, None),
-            GoalSource::Onnx(onnx) => {
-                let maps = map.topdown();
-                let started = Instant::now();
-                let out = onnx.policy.run(&PolicyInput {
-                    disagreement: &maps.disagreement,
-                    explored: &maps.explored,
-                    yaw_rad: maps.agent_yaw_rad,
-                })?;
-                let elapsed = started.elapsed();
-                let g = if onnx.sample {
-                    let normal = [onnx.rng.sample(StandardNormal), onnx.rng.sample(StandardNormal)];
-                    out.sampled(normal).unwrap_or(out.goal)
-                } else {
-                    out.goal
-                };
-                (window_goal(&maps, g.u, g.v), Some(elapsed))
-            }
-        })
-    }
-}
+use crate::config::DaemonConfig;
+use crate::error::DaemonError;
 
 /// What the loop counts.
 #[derive(Debug, Default, Clone)]
@@ -203,14 +66,15 @@ const MAX_TRAJECTORY: usize = 100_000;
 const STAMP_SPACING_M: f64 = 0.25;
 
 impl Navigator {
-    /// A loop that has seen nothing yet, for the map `map` (its explored grid sizes the assumed-free mask).
-    pub fn new(config: &DaemonConfig, map: &SemanticMap) -> Self {
+    /// A loop that has seen nothing yet, for a map whose explored grid is `view` (it sizes the assumed-free
+    /// mask).
+    pub fn new(config: &DaemonConfig, view: &ExploredView<'_>) -> Self {
         Self {
             config: config.clone(),
             counters: NavCounters::default(),
             goals: Vec::new(),
             trajectory: Vec::new(),
-            assumed_free: vec![false; map.explored_view().state.len()],
+            assumed_free: vec![false; view.state.len()],
             last_stamp: None,
             reached: Vec::new(),
             current: None,
@@ -234,10 +98,10 @@ impl Navigator {
         self.last_pose
     }
 
-    /// Turns the robot's motion to `odom_from_base` (the pose of the frame just fused) into policy steps:
-    /// one per `step_distance_m` travelled or `step_turn_deg` turned, or per `step_period_s` of time where
-    /// configured.
-    pub fn count_steps(&mut self, map: &SemanticMap, odom_from_base: &nalgebra::Isometry3<f64>) {
+    /// Turns the robot's motion to `odom_from_base` (the pose of the frame just fused into the map whose
+    /// explored grid is `view`) into policy steps: one per `step_distance_m` travelled or `step_turn_deg`
+    /// turned, or per `step_period_s` of time where configured.
+    pub fn count_steps(&mut self, view: &ExploredView<'_>, odom_from_base: &nalgebra::Isometry3<f64>) {
         let t = odom_from_base.translation.vector;
         let (_, _, yaw_rad) = odom_from_base.rotation.euler_angles();
         let pose = Pose2 {
@@ -253,7 +117,7 @@ impl Navigator {
         if self.trajectory.len() < MAX_TRAJECTORY {
             self.trajectory.push(pose.position());
         }
-        self.stamp_assumed_free(&map.explored_view(), pose.position());
+        self.stamp_assumed_free(view, pose.position());
         self.last_pose = Some(pose);
         let (step_m, step_rad) = (
             self.config.step_distance_m,
@@ -278,7 +142,7 @@ impl Navigator {
     /// Whether it is time to ask the goal source again: no goal (and the retry step has come), the
     /// scheduled `replan_steps` are done, the goal is reached, or its path now crosses an occupied cell.
     /// Counts reached goals and blocked paths.
-    pub fn wants_replan(&mut self, map: &SemanticMap) -> bool {
+    pub fn wants_replan(&mut self, view: &ExploredView<'_>) -> bool {
         match &self.current {
             None => self.counters.steps >= self.retry_at_step,
             Some(_) if self.steps_since_replan >= self.config.replan_steps => true,
@@ -295,7 +159,7 @@ impl Navigator {
                         self.reached.push(goal.goal);
                     }
                 }
-                let blocked = !reached && path_blocked(&map.explored_view(), &goal.path);
+                let blocked = !reached && path_blocked(view, &goal.path);
                 if blocked {
                     self.counters.paths_blocked += 1;
                 }
@@ -307,12 +171,12 @@ impl Navigator {
     /// Asks `choose` for a goal (given the planner's grid, the planner, the robot's pose and the goals
     /// reached so far) and plans a path to it. `None` before the first frame. After a failure the loop has
     /// no goal and asks again one step later.
-    pub fn replan<F>(&mut self, map: &SemanticMap, choose: F) -> Option<anyhow::Result<ChosenGoal>>
+    pub fn replan<F>(&mut self, view: &ExploredView<'_>, choose: F) -> Option<Result<ChosenGoal, DaemonError>>
     where
-        F: FnOnce(&Grid, &Planner, Pose2, &[Point2]) -> anyhow::Result<Point2>,
+        F: FnOnce(&Grid, &Planner, Pose2, &[Point2]) -> Result<Point2, DaemonError>,
     {
         let start = self.pose()?;
-        let result = self.choose_and_plan(map, start, choose);
+        let result = self.choose_and_plan(view, start, choose);
         self.steps_since_replan = 0;
         match &result {
             Ok(chosen) => {
@@ -324,7 +188,7 @@ impl Navigator {
             }
             Err(e) => {
                 self.counters.replans_failed += 1;
-                self.counters.last_replan_error = Some(format!("{e:#}"));
+                self.counters.last_replan_error = Some(e.to_string());
                 self.current = None;
                 // Look again after the robot has moved (or turned) one step.
                 self.retry_at_step = self.counters.steps + 1;
@@ -333,11 +197,16 @@ impl Navigator {
         Some(result)
     }
 
-    fn choose_and_plan<F>(&self, map: &SemanticMap, start: Pose2, choose: F) -> anyhow::Result<ChosenGoal>
+    fn choose_and_plan<F>(
+        &self,
+        view: &ExploredView<'_>,
+        start: Pose2,
+        choose: F,
+    ) -> Result<ChosenGoal, DaemonError>
     where
-        F: FnOnce(&Grid, &Planner, Pose2, &[Point2]) -> anyhow::Result<Point2>,
+        F: FnOnce(&Grid, &Planner, Pose2, &[Point2]) -> Result<Point2, DaemonError>,
     {
-        let grid = self.plan_grid(&map.explored_view(), start.position())?;
+        let grid = self.plan_grid(view, start.position())?;
         let planner = Planner::new(&grid, self.config.planner.clone())?;
         let goal = choose(&grid, &planner, start, &self.reached)?;
         let path = planner.plan(start, goal)?;
@@ -370,7 +239,7 @@ impl Navigator {
     }
 
     /// The explored space around the robot as the planner's grid.
-    fn plan_grid(&self, view: &ExploredView<'_>, centre: Point2) -> anyhow::Result<Grid> {
+    fn plan_grid(&self, view: &ExploredView<'_>, centre: Point2) -> Result<Grid, DaemonError> {
         let side = ((self.config.plan_window_m / view.cell_m).round() as usize).clamp(16, 4096);
         let i0 = ((centre.x_m - view.min_xy_m[0]) / view.cell_m).floor() as i64 - side as i64 / 2;
         let j0 = ((centre.y_m - view.min_xy_m[1]) / view.cell_m).floor() as i64 - side as i64 / 2;

@@ -1,15 +1,19 @@
 //! The input half of the daemon, shared by `lookaround run` and `lookaround map`: ports → synchroniser →
-//! semantic map.
+//! semantic map, and the fused keyframes on to the frame queue when recording.
 
 use std::time::{Duration, Instant};
 
 use lcm_types::lookaround::{Detections, Odometry, RgbdFrame};
-use lookaround_daemon::ingest::Ingest;
-use lookaround_daemon::sync::{SyncConfig, Synchroniser};
-use lookaround_map::{FrameStats, SemanticMap};
+use lookaround_map::{FrameStats, MapConfig, SemanticMap};
 use lookaround_ports::{InputPort, PortError, Ports};
+use lookaround_queue::QueueConfig;
 
-use crate::config::Config;
+use crate::config::PortsConfig;
+use crate::error::DaemonError;
+use crate::ingest::Ingest;
+use crate::recorder::{Recorder, map_snapshot};
+use crate::sync::{SyncConfig, Synchroniser};
+use crate::timing::{push_bounded, wall_ns};
 
 /// Counters of the input half beyond the synchroniser's own.
 #[derive(Debug, Default, Clone)]
@@ -40,7 +44,7 @@ pub struct Inputs {
     /// Capture time of the last fused frame, ns: the map's time (map snapshots carry it).
     pub last_fused_stamp_ns: Option<i64>,
     /// Where fused keyframes are kept for the nightly self-training (`lookaround run` with `[queue]`).
-    pub recorder: Option<crate::recorder::Recorder>,
+    pub recorder: Option<Recorder>,
     clock: Instant,
     /// Per-frame fusion time, for STATUS latencies (nanoseconds, newest last, bounded).
     pub fuse_ns: std::collections::VecDeque<u64>,
@@ -49,21 +53,17 @@ pub struct Inputs {
     arrivals: std::collections::VecDeque<(i64, Instant)>,
 }
 
-/// Samples kept for latency percentiles.
-pub const LATENCY_WINDOW: usize = 512;
-
-/// Appends a latency sample, dropping the oldest beyond `LATENCY_WINDOW`.
-pub fn push_bounded(q: &mut std::collections::VecDeque<u64>, v: u64) {
-    if q.len() >= LATENCY_WINDOW {
-        q.pop_front();
-    }
-    q.push_back(v);
-}
-
 impl Inputs {
-    pub fn open(ports: &mut Ports, config: &Config, sync: SyncConfig) -> anyhow::Result<Self> {
-        let map = SemanticMap::new(config.map.clone()).map_err(|e| anyhow::anyhow!("in [map]: {e}"))?;
-        let p = &config.ports;
+    /// Opens the three input ports bound in `bindings` and an empty map configured by `map`; frames are
+    /// paired by a synchroniser configured by `sync`. Nothing is recorded until [`Inputs::record`].
+    pub fn open(
+        ports: &mut Ports,
+        bindings: &PortsConfig,
+        map: MapConfig,
+        sync: SyncConfig,
+    ) -> Result<Self, DaemonError> {
+        let map = SemanticMap::new(map)?;
+        let p = bindings;
         Ok(Self {
             rgbd: ports.input("/lookaround/rgbd:i", &p.rgbd)?,
             odometry: ports.input("/lookaround/odometry:i", &p.odometry)?,
@@ -81,6 +81,13 @@ impl Inputs {
             arrival_to_fused_ns: Default::default(),
             arrivals: Default::default(),
         })
+    }
+
+    /// Keeps fused keyframes and map snapshots in the frame queue configured by `queue` (opened, and what
+    /// a crash left recovered, here).
+    pub fn record(&mut self, queue: QueueConfig) -> Result<(), DaemonError> {
+        self.recorder = Some(Recorder::open(queue)?);
+        Ok(())
     }
 
     fn now_ns(&self) -> i64 {
@@ -193,7 +200,7 @@ impl Inputs {
             && let (Some(recorder), Some(map_ns)) = (&mut self.recorder, self.last_fused_stamp_ns)
             && recorder.snapshot_due(map_ns)
         {
-            let snapshot = crate::recorder::map_snapshot(&self.map, "periodic", map_ns);
+            let snapshot = map_snapshot(&self.map, "periodic", map_ns);
             recorder.offer_snapshot(snapshot, false);
         }
         Ok(fused)
@@ -202,7 +209,7 @@ impl Inputs {
     /// The map's time: the capture time of the last fused frame (so a replayed log's snapshots sit among its
     /// frames), else now.
     fn map_time_ns(&self) -> i64 {
-        self.last_fused_stamp_ns.unwrap_or_else(crate::daemon::wall_ns)
+        self.last_fused_stamp_ns.unwrap_or_else(wall_ns)
     }
 
     /// Ends the recording session, if there is one: a last map snapshot (when anything was recorded),
@@ -211,7 +218,7 @@ impl Inputs {
         let map_ns = self.map_time_ns();
         let recorder = self.recorder.as_mut()?;
         if recorder.recorded_anything() {
-            let snapshot = crate::recorder::map_snapshot(&self.map, "session_end", map_ns);
+            let snapshot = map_snapshot(&self.map, "session_end", map_ns);
             recorder.offer_snapshot(snapshot, true);
         }
         let (q, last_error) = recorder.finish();
@@ -226,15 +233,4 @@ impl Inputs {
                 .unwrap_or_default()
         ))
     }
-}
-
-/// The `p`-th percentile (0..=100) of `samples`, nearest rank; 0 when empty.
-pub fn percentile(samples: &std::collections::VecDeque<u64>, p: f64) -> u64 {
-    if samples.is_empty() {
-        return 0;
-    }
-    let mut sorted: Vec<u64> = samples.iter().copied().collect();
-    sorted.sort_unstable();
-    let rank = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
-    sorted[rank.clamp(1, sorted.len()) - 1]
 }

@@ -1,4 +1,4 @@
-//! `lookaround run`: the daemon. Frames in, semantic map, policy, planner, goals out.
+//! The daemon of `lookaround run`: frames in, semantic map, policy, planner, goals out.
 //!
 //! One thread: each turn of the loop takes what arrived on the input ports (waiting a few milliseconds for
 //! a frame), fuses every frame that is ready, counts steps from the robot's motion, replans when it is
@@ -6,144 +6,19 @@
 //! at the input queues (oldest first, counted), never queued without bound.
 
 use std::collections::VecDeque;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use lcm_types::lookaround::{Counter, DisagreementMap, Goal, ObjectSummary, StageLatency, Status};
-use lookaround_plan::{FrontierConfig, PlannerConfig, RandomConfig};
 use lookaround_ports::{OutputPort, Ports};
-use serde::Deserialize;
+use lookaround_queue::KeyframeConfig;
 
-use crate::config::Config;
-use crate::navigate::{GoalSource, Navigator, OnnxConfig, goal_message};
-use crate::pipeline::{Inputs, percentile, push_bounded};
-
-/// Which policy chooses the long-term goals.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum PolicyKind {
-    /// The exported policy network (`model_path`), run with tract: Look Around or a learned baseline.
-    Onnx,
-    /// A random reachable goal (the paper's Random baseline).
-    Random,
-    /// Classical frontier exploration (Yamauchi 1997).
-    Frontier,
-}
-
-impl PolicyKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Onnx => "onnx",
-            Self::Random => "random",
-            Self::Frontier => "frontier",
-        }
-    }
-}
-
-/// `[daemon]`: when to replan, with what, and how often to report.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct DaemonConfig {
-    /// Which policy chooses goals.
-    pub policy: PolicyKind,
-    /// The ONNX policy network (for `policy = "onnx"`), relative to the working directory.
-    pub model_path: PathBuf,
-    /// Ask the policy for a new goal after this many steps (paper: N_replanning = 40).
-    pub replan_steps: u32,
-    /// One step is this much travelled distance, metres (the paper's forward step: 0.25)...
-    pub step_distance_m: f64,
-    /// ...or this much turning, degrees (the paper's turn: 10)...
-    pub step_turn_deg: f64,
-    /// ...or this much time, seconds (0 = steps are motion only).
-    pub step_period_s: f64,
-    /// The goal counts as reached within this distance, metres.
-    pub goal_reached_m: f64,
-    /// Side of the square of explored space around the robot the planner works in, metres.
-    pub plan_window_m: f64,
-    /// The camera cannot see the floor close to the base (under 1.4 m for the paper's camera at 0.88 m),
-    /// so the planner takes unknown cells within this radius of where the robot has been as free; cells
-    /// seen occupied stay occupied. Metres; 0 turns it off.
-    pub assume_free_radius_m: f64,
-    /// STATUS period, seconds.
-    pub status_period_s: f64,
-    /// DISAGREEMENT period, seconds (H and M for people and plots).
-    pub disagreement_period_s: f64,
-    /// The visibility-graph planner.
-    pub planner: PlannerConfig,
-    /// Frontier exploration (for `policy = "frontier"`).
-    pub frontier: FrontierConfig,
-    /// Random goals (for `policy = "random"`).
-    pub random: RandomConfig,
-    /// How the network's goals are taken (for `policy = "onnx"`).
-    pub onnx: OnnxConfig,
-}
-
-impl Default for DaemonConfig {
-    fn default() -> Self {
-        Self {
-            policy: PolicyKind::Frontier,
-            model_path: PathBuf::from("models/policies/untrained.onnx"),
-            replan_steps: 40,
-            step_distance_m: 0.25,
-            step_turn_deg: 10.0,
-            step_period_s: 0.0,
-            goal_reached_m: 0.35,
-            plan_window_m: 25.6,
-            assume_free_radius_m: 0.8,
-            status_period_s: 1.0,
-            disagreement_period_s: 5.0,
-            planner: PlannerConfig::default(),
-            frontier: FrontierConfig::default(),
-            random: RandomConfig::default(),
-            onnx: OnnxConfig::default(),
-        }
-    }
-}
-
-impl DaemonConfig {
-    /// Checks every value; the error names the key.
-    pub fn validate(&self) -> anyhow::Result<()> {
-        let positive = [
-            ("daemon.step_distance_m", self.step_distance_m),
-            ("daemon.step_turn_deg", self.step_turn_deg),
-            ("daemon.goal_reached_m", self.goal_reached_m),
-            ("daemon.status_period_s", self.status_period_s),
-            ("daemon.disagreement_period_s", self.disagreement_period_s),
-        ];
-        anyhow::ensure!(
-            self.assume_free_radius_m.is_finite() && (0.0..=3.0).contains(&self.assume_free_radius_m),
-            "daemon.assume_free_radius_m = {}: expected 0 to 3 metres",
-            self.assume_free_radius_m
-        );
-        for (key, v) in positive {
-            anyhow::ensure!(
-                v.is_finite() && v > 0.0,
-                "{key} = {v}: expected a finite number above 0"
-            );
-        }
-        anyhow::ensure!(
-            self.step_period_s.is_finite() && self.step_period_s >= 0.0,
-            "daemon.step_period_s = {}: expected 0 (off) or a positive number of seconds",
-            self.step_period_s
-        );
-        anyhow::ensure!(
-            self.replan_steps >= 1,
-            "daemon.replan_steps = 0: expected at least 1 step between replans"
-        );
-        anyhow::ensure!(
-            self.plan_window_m.is_finite() && (2.0..=200.0).contains(&self.plan_window_m),
-            "daemon.plan_window_m = {}: expected 2 to 200 metres",
-            self.plan_window_m
-        );
-        self.planner
-            .validate()
-            .map_err(|e| anyhow::anyhow!("in [daemon.planner]: {e}"))?;
-        self.frontier
-            .validate()
-            .map_err(|e| anyhow::anyhow!("in [daemon.frontier]: {e}"))?;
-        Ok(())
-    }
-}
+use crate::config::{DaemonConfig, PortsConfig};
+use crate::error::DaemonError;
+use crate::goals::GoalSource;
+use crate::inputs::Inputs;
+use crate::navigate::{Navigator, goal_message};
+use crate::service::{ReloadReport, reloadable};
+use crate::timing::{percentile, push_bounded, wall_ns};
 
 /// What the daemon reports about its outputs (the goal loop counts in `nav.counters`).
 #[derive(Debug, Default, Clone)]
@@ -180,21 +55,21 @@ pub struct Daemon {
 }
 
 impl Daemon {
-    /// Opens the ports and loads the policy; a wrong model or config is an error here, at start.
-    pub fn new(ports: &mut Ports, config: &Config) -> anyhow::Result<Self> {
-        let d = config.daemon.clone();
+    /// The daemon over `inputs` (opened, and recording if it should): loads the policy `config` names and
+    /// opens the output ports bound in `bindings`. A wrong model or config is an error here, at start.
+    pub fn new(
+        ports: &mut Ports,
+        bindings: &PortsConfig,
+        inputs: Inputs,
+        config: &DaemonConfig,
+    ) -> Result<Self, DaemonError> {
+        let d = config.clone();
         d.validate()?;
-        let mut inputs = Inputs::open(ports, config, config.sync.clone())?;
-        inputs.recorder = config
-            .queue
-            .clone()
-            .map(crate::recorder::Recorder::open)
-            .transpose()?;
-        let source = GoalSource::open(d.policy, &d, config.map.topdown.k)?;
-        let p = &config.ports;
+        let source = GoalSource::open(d.policy, &d, inputs.map.config().topdown.k)?;
+        let p = bindings;
         let now = Instant::now();
         Ok(Self {
-            nav: Navigator::new(&d, &inputs.map),
+            nav: Navigator::new(&d, &inputs.map.explored_view()),
             goal_port: ports.output("/lookaround/goal:o", &p.goal)?,
             status_port: ports.output("/lookaround/status:o", &p.status)?,
             disagreement_port: ports.output("/lookaround/disagreement:o", &p.disagreement)?,
@@ -211,13 +86,14 @@ impl Daemon {
     }
 
     /// One turn of the loop.
-    pub fn turn(&mut self, wait: Duration) -> anyhow::Result<()> {
+    pub fn turn(&mut self, wait: Duration) -> Result<(), DaemonError> {
         let fused = self.inputs.pump(wait)?;
         if !fused.is_empty() {
             if let Some(odom_from_base) = self.inputs.last_pose {
-                self.nav.count_steps(&self.inputs.map, &odom_from_base);
+                self.nav
+                    .count_steps(&self.inputs.map.explored_view(), &odom_from_base);
             }
-            if self.nav.wants_replan(&self.inputs.map) {
+            if self.nav.wants_replan(&self.inputs.map.explored_view()) {
                 self.replan();
             }
         }
@@ -258,13 +134,15 @@ impl Daemon {
     fn replan(&mut self) {
         let started = Instant::now();
         let (source, map, policy_ns) = (&mut self.source, &self.inputs.map, &mut self.policy_ns);
-        let result = self.nav.replan(map, |grid, planner, start, reached| {
-            let (goal, inference) = source.choose(map, grid, planner, start, reached)?;
-            if let Some(inference) = inference {
-                push_bounded(policy_ns, inference.as_nanos() as u64);
-            }
-            Ok(goal)
-        });
+        let result = self
+            .nav
+            .replan(&map.explored_view(), |grid, planner, start, reached| {
+                let (goal, inference) = source.choose(map, grid, planner, start, reached)?;
+                if let Some(inference) = inference {
+                    push_bounded(policy_ns, inference.as_nanos() as u64);
+                }
+                Ok(goal)
+            });
         let Some(result) = result else { return };
         push_bounded(&mut self.replan_ns, started.elapsed().as_nanos() as u64);
         if let Ok(chosen) = result {
@@ -434,147 +312,26 @@ impl Daemon {
     }
 }
 
-pub(crate) fn wall_ns() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
-}
-
-/// Arguments of `lookaround run`.
-#[derive(Debug, clap::Args)]
-pub struct Args {
-    /// Configuration file (every section but `[sim]` is used); defaults if absent.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// LCM URL, overriding `[lcm] url`.
-    #[arg(long)]
-    pub url: Option<String>,
-    /// Policy, overriding `[daemon] policy`.
-    #[arg(long)]
-    pub policy: Option<PolicyKind>,
-    /// Stop after this many seconds (default: until SIGINT or SIGTERM, or until a replayed log ends).
-    #[arg(long)]
-    pub seconds: Option<f64>,
-    /// Seconds between the one-line health reports on stderr (0: none).
-    #[arg(long, default_value_t = 10.0)]
-    pub log_period_s: f64,
-}
-
-/// The configuration file as a TOML table (empty without a file), to compare on reload.
-fn read_table(path: Option<&std::path::Path>) -> anyhow::Result<toml::Table> {
-    use anyhow::Context as _;
-    let Some(path) = path else {
-        return Ok(toml::Table::new());
-    };
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read config {}", path.display()))?;
-    text.parse()
-        .with_context(|| format!("bad config {}", path.display()))
-}
-
-/// `lookaround run`: the daemon until stopped.
-pub fn run(args: &Args) -> anyhow::Result<()> {
-    use anyhow::Context as _;
-    use std::sync::Arc;
-    use std::sync::atomic::{AtomicBool, Ordering};
-
-    let mut config = Config::load_or_default(args.config.as_deref())?;
-    if let Some(url) = &args.url {
-        config.lcm.url.clone_from(url);
-    }
-    if let Some(policy) = args.policy {
-        config.daemon.policy = policy;
-    }
-    let lcm = Arc::new(
-        lookaround_lcm::Lcm::new(&config.lcm.url)
-            .with_context(|| format!("cannot open LCM URL {:?}", config.lcm.url))?,
-    );
-    let mut ports = Ports::with_lcm(lcm);
-    let mut daemon = Daemon::new(&mut ports, &config)?;
-    let stop = Arc::new(AtomicBool::new(false));
-    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(signal, Arc::clone(&stop)).context("cannot install signal handlers")?;
-    }
-    let hangup = Arc::new(AtomicBool::new(false));
-    signal_hook::flag::register(signal_hook::consts::SIGHUP, Arc::clone(&hangup))
-        .context("cannot install the SIGHUP handler")?;
-    // The running file's keys, to tell a reload what changed (the command line's overrides stay).
-    let mut running = read_table(args.config.as_deref())?;
-    let mut notifier = crate::service::Notifier::from_env();
-    eprintln!(
-        "run: policy {}, map budget {:.0} MiB, LCM {}",
-        config.daemon.policy.name(),
-        config.map.budget_bytes as f64 / 1048576.0,
-        if config.lcm.url.is_empty() {
-            "default URL"
-        } else {
-            &config.lcm.url
-        }
-    );
-    let started = Instant::now();
-    let deadline = args
-        .seconds
-        .map(|s| started + Duration::from_secs_f64(s.max(0.0)));
-    let log_period = (args.log_period_s > 0.0).then(|| Duration::from_secs_f64(args.log_period_s));
-    let mut next_log = started + log_period.unwrap_or_default();
-    if let Some(watchdog) = notifier.watchdog() {
-        eprintln!("run: systemd watchdog every {:.1} s", watchdog.as_secs_f64());
-    }
-    notifier.ready(&daemon.one_line());
-    while !stop.load(Ordering::Relaxed)
-        && !daemon.inputs.finished()
-        && deadline.is_none_or(|d| Instant::now() < d)
-    {
-        daemon.turn(Duration::from_millis(10))?;
-        notifier.turned(|| daemon.one_line());
-        daemon.counters.notify_errors = notifier.errors;
-        if hangup.swap(false, Ordering::Relaxed) {
-            notifier.reloading();
-            match args.config.as_deref() {
-                None => eprintln!("run: SIGHUP: no --config file to reload; nothing changed"),
-                Some(path) => match Config::load(path).and_then(|new| Ok((new, read_table(Some(path))?))) {
-                    Ok((new, table)) => {
-                        let changed = crate::service::changed_keys(&running, &table);
-                        let report = daemon.reload(&new, &changed);
-                        eprintln!("run: reloaded {}: {}", path.display(), report.line());
-                        running = table;
-                    }
-                    Err(e) => {
-                        daemon.counters.reloads_failed += 1;
-                        eprintln!("run: SIGHUP: {e:#}; keeping the running configuration");
-                    }
-                },
-            }
-            notifier.ready(&daemon.one_line());
-        }
-        if let Some(period) = log_period.filter(|_| Instant::now() >= next_log) {
-            next_log += period;
-            eprintln!("run: {}", daemon.one_line());
-        }
-    }
-    notifier.stopping();
-    eprintln!("run: stopping; {}", daemon.one_line());
-    if let Some(line) = daemon.inputs.finish_recording() {
-        eprintln!("run: {line}");
-    }
-    Ok(())
-}
-
 impl Daemon {
-    /// Applies what a SIGHUP may change (see `service`): `[daemon]` but the policy kind and model, and
-    /// `[queue.keyframe]`. `new` has been parsed and validated; `changed` are the keys that differ from the
-    /// running file.
-    pub fn reload(&mut self, new: &Config, changed: &[String]) -> crate::service::ReloadReport {
-        let mut report = crate::service::ReloadReport::default();
+    /// Applies what a SIGHUP may change (see [`crate::service`]): `[daemon]` but the policy kind and
+    /// model, and `[queue.keyframe]`. `daemon` and `keyframe` are the new file's sections, parsed and
+    /// validated; `changed` are the keys that differ from the running file.
+    pub fn reload(
+        &mut self,
+        daemon: &DaemonConfig,
+        keyframe: Option<&KeyframeConfig>,
+        changed: &[String],
+    ) -> ReloadReport {
+        let mut report = ReloadReport::default();
         for key in changed {
-            if crate::service::reloadable(key) {
+            if reloadable(key) {
                 report.applied.push(key.clone());
             } else {
                 report.refused.push(key.clone());
             }
         }
         if report.applied.iter().any(|k| k.starts_with("daemon")) {
-            let mut d = new.daemon.clone();
+            let mut d = daemon.clone();
             d.policy = self.config.policy;
             d.model_path.clone_from(&self.config.model_path);
             self.source.reconfigure(&d);
@@ -582,9 +339,9 @@ impl Daemon {
             self.config = d;
         }
         if report.applied.iter().any(|k| k.starts_with("queue.keyframe"))
-            && let (Some(recorder), Some(queue)) = (&mut self.inputs.recorder, &new.queue)
+            && let (Some(recorder), Some(keyframe)) = (&mut self.inputs.recorder, keyframe)
         {
-            recorder.set_keyframe(&queue.keyframe);
+            recorder.set_keyframe(keyframe);
         }
         self.counters.reloads += 1;
         report

@@ -7,12 +7,13 @@ use std::sync::mpsc::{SyncSender, TrySendError};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 
-use anyhow::Context as _;
 use lcm_types::lookaround::{Detections, MapSnapshot, ObjectSnapshot, Odometry, RgbdFrame};
-use lookaround_daemon::pose::odometry_message;
-use lookaround_daemon::sync::Synced;
 use lookaround_map::SemanticMap;
 use lookaround_queue::{FrameQueue, Keyframer, QueueConfig, QueueStats, Recovery};
+
+use crate::error::DaemonError;
+use crate::pose::odometry_message;
+use crate::sync::Synced;
 
 /// Keyframes waiting for the writer thread, at most (each about 1.5 MB at 640×480).
 const PENDING_KEYFRAMES: usize = 4;
@@ -74,22 +75,21 @@ impl std::fmt::Debug for Keyframe {
 impl Recorder {
     /// Opens the queue (recovering what a crash left) here, so a bad directory stops the start, then starts
     /// the writer thread.
-    pub fn open(config: QueueConfig) -> anyhow::Result<Self> {
-        config.validate().context("in [queue]")?;
+    pub fn open(config: QueueConfig) -> Result<Self, DaemonError> {
+        config.validate().map_err(DaemonError::QueueConfig)?;
         let dir = config.dir.clone();
         let budget_bytes = config.budget_bytes;
         let snapshot_period_ns =
             (config.map_snapshot_period_s > 0.0).then_some((config.map_snapshot_period_s * 1e9) as i64);
         let keyframer = Keyframer::new(&config.keyframe);
-        let mut queue = FrameQueue::open(config)
-            .with_context(|| format!("cannot open the frame queue in {}", dir.display()))?;
+        let mut queue = FrameQueue::open(config).map_err(|source| DaemonError::QueueOpen { dir, source })?;
         for recovery in queue.recoveries() {
             match recovery {
-                Recovery::Recovered { path, messages } => eprintln!(
+                Recovery::Recovered { path, messages } => tracing::warn!(
                     "frame queue: recovered {messages} messages of an unfinished file into {}",
                     path.display()
                 ),
-                Recovery::SetAside { path } => eprintln!(
+                Recovery::SetAside { path } => tracing::warn!(
                     "frame queue: nothing readable in an unfinished file; set aside as {}",
                     path.display()
                 ),
@@ -136,7 +136,7 @@ impl Recorder {
                     Err(e) => s.last_error = Some(format!("closing the queue: {e}")),
                 }
             })
-            .context("cannot start the frame-queue thread")?;
+            .map_err(|source| DaemonError::QueueThread { source })?;
         Ok(Self {
             tx: Some(tx),
             keyframer,

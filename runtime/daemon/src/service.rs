@@ -68,7 +68,7 @@ impl Notifier {
         };
         if let Err(e) = sent {
             if self.errors == 0 {
-                eprintln!("run: cannot notify the service manager at {path}: {e} (counted, not retried)");
+                tracing::warn!("cannot notify the service manager at {path}: {e} (counted, not retried)");
             }
             self.errors += 1;
         }

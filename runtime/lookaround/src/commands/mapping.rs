@@ -8,8 +8,10 @@ use std::time::{Duration, Instant};
 use anyhow::Context as _;
 use lookaround_ports::Ports;
 
-use crate::config::Config;
-use crate::pipeline::{Inputs, percentile};
+use lookaround_daemon::Inputs;
+use lookaround_daemon::timing::percentile;
+
+use crate::config_file::Config;
 
 /// Arguments of `lookaround map`.
 #[derive(Debug, clap::Args)]
@@ -36,7 +38,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             .with_context(|| format!("cannot open --input {:?}", args.input))?,
     );
     let mut ports = Ports::with_lcm(lcm);
-    let mut inputs = Inputs::open(&mut ports, &config, config.sync.clone())?;
+    let mut inputs = Inputs::open(&mut ports, &config.ports, config.map.clone(), config.sync.clone())?;
     let stop = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(signal, Arc::clone(&stop)).context("cannot install signal handlers")?;

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context as _, bail};
 use lookaround_lcm::Lcm;
 
-use crate::config::Config;
+use crate::config_file::Config;
 
 /// Arguments of `lookaround replay`.
 #[derive(Debug, clap::Args)]
@@ -79,7 +79,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         Ok(()) => published += 1,
         Err(e) => {
             if failed == 0 {
-                eprintln!("replay: cannot publish on {channel}: {e} (counted; going on)");
+                tracing::warn!("replay: cannot publish on {channel}: {e} (counted; going on)");
             }
             failed += 1;
         }
@@ -93,7 +93,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         let mut files = Vec::new();
         for input in &args.inputs {
             if input.is_dir() {
-                let session = crate::queue::find_session(input, &args.session)?;
+                let session = lookaround_daemon::recordings::find_session(input, &args.session)?;
                 files.extend(session.files);
             } else {
                 files.push(input.clone());
@@ -111,7 +111,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             .map(drop)
             .unwrap_or_else(|never| match never {});
         }
-        eprintln!(
+        tracing::info!(
             "replay: {} file(s), {published} messages published on {url:?}",
             files.len()
         );
@@ -134,7 +134,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 publish(&event.channel, &event.data);
             }
         }
-        eprintln!(
+        tracing::info!(
             "replay: {published} messages of {} published on {url:?}",
             first.display()
         );

@@ -1,0 +1,198 @@
+//! The daemon's sections of the configuration file: `[daemon]` (policy, replanning, planner, goal
+//! sources, reporting) and `[ports]` (which carrier each port uses). The binary assembles the whole file
+//! from these and the other crates' sections; a field's doc comment is its documentation.
+
+use std::path::PathBuf;
+
+use lookaround_plan::{FrontierConfig, PlannerConfig, RandomConfig};
+use lookaround_ports::{Binding, LcmBinding};
+use serde::Deserialize;
+
+use crate::error::DaemonError;
+
+/// Which policy chooses the long-term goals.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
+pub enum PolicyKind {
+    /// The exported policy network (`model_path`), run with tract: Look Around or a learned baseline.
+    Onnx,
+    /// A random reachable goal (the paper's Random baseline).
+    Random,
+    /// Classical frontier exploration (Yamauchi 1997).
+    Frontier,
+}
+
+impl PolicyKind {
+    /// The name in the configuration file, on the command line and in GOAL messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Onnx => "onnx",
+            Self::Random => "random",
+            Self::Frontier => "frontier",
+        }
+    }
+}
+
+/// How the network's goals are taken (`[daemon.onnx]`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OnnxConfig {
+    /// Draw each goal from the policy's Gaussian, as in training (PPO's policy is the Gaussian), instead of
+    /// taking its mean. The mean of an untrained or undecided policy is the window's middle, which with
+    /// `[map.topdown] window_follows_agent` is where the robot already is. Needs a model with the
+    /// `goal_logit_std` output.
+    pub sample: bool,
+    /// Seed of the draws; the same seed and maps give the same goals.
+    pub seed: u64,
+}
+
+impl Default for OnnxConfig {
+    fn default() -> Self {
+        Self {
+            sample: true,
+            seed: 0,
+        }
+    }
+}
+
+/// `[daemon]`: when to replan, with what, and how often to report.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DaemonConfig {
+    /// Which policy chooses goals.
+    pub policy: PolicyKind,
+    /// The ONNX policy network (for `policy = "onnx"`), relative to the working directory.
+    pub model_path: PathBuf,
+    /// Ask the policy for a new goal after this many steps (paper: N_replanning = 40).
+    pub replan_steps: u32,
+    /// One step is this much travelled distance, metres (the paper's forward step: 0.25)...
+    pub step_distance_m: f64,
+    /// ...or this much turning, degrees (the paper's turn: 10)...
+    pub step_turn_deg: f64,
+    /// ...or this much time, seconds (0 = steps are motion only).
+    pub step_period_s: f64,
+    /// The goal counts as reached within this distance, metres.
+    pub goal_reached_m: f64,
+    /// Side of the square of explored space around the robot the planner works in, metres.
+    pub plan_window_m: f64,
+    /// The camera cannot see the floor close to the base (under 1.4 m for the paper's camera at 0.88 m),
+    /// so the planner takes unknown cells within this radius of where the robot has been as free; cells
+    /// seen occupied stay occupied. Metres; 0 turns it off.
+    pub assume_free_radius_m: f64,
+    /// STATUS period, seconds.
+    pub status_period_s: f64,
+    /// DISAGREEMENT period, seconds (H and M for people and plots).
+    pub disagreement_period_s: f64,
+    /// The visibility-graph planner.
+    pub planner: PlannerConfig,
+    /// Frontier exploration (for `policy = "frontier"`).
+    pub frontier: FrontierConfig,
+    /// Random goals (for `policy = "random"`).
+    pub random: RandomConfig,
+    /// How the network's goals are taken (for `policy = "onnx"`).
+    pub onnx: OnnxConfig,
+}
+
+impl Default for DaemonConfig {
+    fn default() -> Self {
+        Self {
+            policy: PolicyKind::Frontier,
+            model_path: PathBuf::from("models/policies/untrained.onnx"),
+            replan_steps: 40,
+            step_distance_m: 0.25,
+            step_turn_deg: 10.0,
+            step_period_s: 0.0,
+            goal_reached_m: 0.35,
+            plan_window_m: 25.6,
+            assume_free_radius_m: 0.8,
+            status_period_s: 1.0,
+            disagreement_period_s: 5.0,
+            planner: PlannerConfig::default(),
+            frontier: FrontierConfig::default(),
+            random: RandomConfig::default(),
+            onnx: OnnxConfig::default(),
+        }
+    }
+}
+
+impl DaemonConfig {
+    /// Checks every value; the error names the key.
+    pub fn validate(&self) -> Result<(), DaemonError> {
+        let bad = |key: &'static str, value: f64, expected: &'static str| {
+            Err(DaemonError::Config {
+                key,
+                value: value.to_string(),
+                expected,
+            })
+        };
+        if !(self.assume_free_radius_m.is_finite() && (0.0..=3.0).contains(&self.assume_free_radius_m)) {
+            return bad(
+                "daemon.assume_free_radius_m",
+                self.assume_free_radius_m,
+                "0 to 3 metres",
+            );
+        }
+        for (key, v) in [
+            ("daemon.step_distance_m", self.step_distance_m),
+            ("daemon.step_turn_deg", self.step_turn_deg),
+            ("daemon.goal_reached_m", self.goal_reached_m),
+            ("daemon.status_period_s", self.status_period_s),
+            ("daemon.disagreement_period_s", self.disagreement_period_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(key, v, "a finite number above 0");
+            }
+        }
+        if !(self.step_period_s.is_finite() && self.step_period_s >= 0.0) {
+            return bad(
+                "daemon.step_period_s",
+                self.step_period_s,
+                "0 (off) or a positive number of seconds",
+            );
+        }
+        if self.replan_steps < 1 {
+            return bad("daemon.replan_steps", 0.0, "at least 1 step between replans");
+        }
+        if !(self.plan_window_m.is_finite() && (2.0..=200.0).contains(&self.plan_window_m)) {
+            return bad("daemon.plan_window_m", self.plan_window_m, "2 to 200 metres");
+        }
+        let table = |table: &'static str| move |source| DaemonError::PlanConfig { table, source };
+        self.planner.validate().map_err(table("daemon.planner"))?;
+        self.frontier.validate().map_err(table("daemon.frontier"))?;
+        Ok(())
+    }
+}
+
+/// `[ports.*]`: one binding per port of the daemon (and of the simulated robot, which binds the other
+/// end of the same ones); see `lookaround_ports::Binding`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PortsConfig {
+    pub rgbd: Binding,
+    pub odometry: Binding,
+    pub detections: Binding,
+    pub goal: Binding,
+    pub status: Binding,
+    pub disagreement: Binding,
+}
+
+impl Default for PortsConfig {
+    fn default() -> Self {
+        let lcm = |channel: &str, depth: usize| {
+            Binding::Lcm(LcmBinding {
+                channel: channel.into(),
+                queue_depth: depth,
+            })
+        };
+        Self {
+            // Frames are big: keep the two freshest; odometry is small and every sample matters.
+            rgbd: lcm("LOOKAROUND_RGBD", 2),
+            odometry: lcm("LOOKAROUND_ODOM", 256),
+            detections: lcm("LOOKAROUND_DETECTIONS", 8),
+            goal: lcm("LOOKAROUND_GOAL", 4),
+            status: lcm("LOOKAROUND_STATUS", 4),
+            disagreement: lcm("LOOKAROUND_DISAGREEMENT", 2),
+        }
+    }
+}

@@ -1,0 +1,106 @@
+//! `lookaround sim`: the simulated robot as drivers would run it — it publishes RGB-D, odometry and
+//! detections on their ports and follows the goals the daemon sends.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use lookaround_daemon::simulated::{Driver, SimPorts, Walk, step_and_publish};
+use lookaround_daemon::timing::wall_ns;
+use lookaround_gym::truth_files::TruthWriter;
+use lookaround_ports::Ports;
+use lookaround_sim::Sim;
+
+use crate::config_file::Config;
+
+/// Arguments of `lookaround sim`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Configuration file (`[lcm]`, `[ports]` and `[sim]` are used); defaults if absent.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// LCM URL, overriding `[lcm] url` (e.g. `file:///tmp/sim.lcmlog?mode=w` to record a log).
+    #[arg(long)]
+    pub url: Option<String>,
+    /// Scene seed, overriding `[sim] scene_seed`.
+    #[arg(long)]
+    pub scene_seed: Option<u64>,
+    /// Number of steps (actions) to run.
+    #[arg(long, default_value_t = 300)]
+    pub steps: u64,
+    /// How the robot moves: `goals` (follow GOAL messages; turn in place while there is none), `random`
+    /// (a random walk), or `spin` (turn in place).
+    #[arg(long, default_value = "goals")]
+    pub walk: Walk,
+    /// Steps per second of wall time; 0 runs as fast as it can.
+    #[arg(long, default_value_t = 5.0)]
+    pub rate_hz: f64,
+    /// Seed of the random walk.
+    #[arg(long, default_value_t = 0)]
+    pub walk_seed: u64,
+    /// Write ground truth for evaluation here: `scene.json`, `truth.jsonl` (per frame: pose and every
+    /// object in view with class, visible and unoccluded pixels, truncation, distance, visible box) and
+    /// `instance_ids_NNNNNN.npy` (uint16 instance id per pixel, 0 = walls and floor).
+    #[arg(long)]
+    pub truth_dir: Option<PathBuf>,
+}
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    let mut config = Config::load_or_default(args.config.as_deref())?;
+    if let Some(url) = &args.url {
+        config.lcm.url.clone_from(url);
+    }
+    if let Some(seed) = args.scene_seed {
+        config.sim.scene_seed = seed;
+    }
+    let lcm = Arc::new(
+        lookaround_lcm::Lcm::new(&config.lcm.url)
+            .with_context(|| format!("cannot open LCM URL {:?}", config.lcm.url))?,
+    );
+    let mut ports = Ports::with_lcm(Arc::clone(&lcm));
+    let mut sim_ports = SimPorts::open(&mut ports, &config.ports)?;
+    let mut sim = Sim::new(config.sim.clone()).context("cannot start the simulator")?;
+    let mut driver = Driver::new(args.walk, args.walk_seed);
+    let mut truth = args
+        .truth_dir
+        .as_deref()
+        .map(|dir| TruthWriter::create(dir, sim.scene()))
+        .transpose()?;
+    let period = (args.rate_hz > 0.0).then(|| Duration::from_secs_f64(1.0 / args.rate_hz));
+    let start_ns = wall_ns();
+    let started = Instant::now();
+    tracing::info!(
+        "sim: scene {} ({} objects), {} steps, walk {:?}, publishing on {}",
+        config.sim.scene_seed,
+        sim.scene().objects.len(),
+        args.steps,
+        args.walk,
+        if config.lcm.url.is_empty() {
+            "the default LCM URL"
+        } else {
+            &config.lcm.url
+        }
+    );
+    for step in 0..args.steps {
+        let obs = step_and_publish(&mut sim, &mut driver, &mut sim_ports, step, start_ns)?;
+        if let Some(truth) = &mut truth {
+            truth.write(&obs, step as i64, start_ns + obs.stamp_ns as i64)?;
+        }
+        if let Some(period) = period {
+            let due = started + period.mul_f64((step + 1) as f64);
+            std::thread::sleep(due.saturating_duration_since(Instant::now()));
+        }
+    }
+    if let Some(truth) = &mut truth {
+        truth.flush()?;
+    }
+    tracing::info!(
+        "sim: done, {} steps in {:.1} s, {} goals received ({} rejected)",
+        args.steps,
+        started.elapsed().as_secs_f64(),
+        driver.goals_received,
+        driver.goals_rejected
+    );
+    Ok(())
+}
