@@ -236,7 +236,8 @@ class LookaroundEnv(gym.Env):
         k = self.gym.k
         self.observation_space = spaces.Dict(
             {
-                "maps": spaces.Box(0.0, 1.0, shape=(2, k, k), dtype=np.float32),
+                # H in units of one object's largest score (unclipped: a cell may hold several), M in [0, 1].
+                "maps": spaces.Box(0.0, np.inf, shape=(2, k, k), dtype=np.float32),
                 "orientation_bin": spaces.Discrete(self.gym.shared["ORIENTATION_BINS"]),
                 "time_left": spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32),
             }

@@ -190,6 +190,12 @@ impl Daemon {
         }
         counters.extend(s.drops().map(|(n, v)| (n.to_owned(), v)));
         counters.extend(c.rejected.iter().map(|(n, v)| ((*n).to_owned(), *v)));
+        counters.extend(
+            self.inputs
+                .detection_drops()
+                .counters()
+                .map(|(n, v)| (n.to_owned(), v)),
+        );
         let mut queue_used_bytes = 0;
         let mut queue_budget_bytes = 0;
         let mut queue_problem = None;

@@ -106,9 +106,11 @@ impl GoalSource {
             GoalSource::Random(random) => (random.next_goal(planner, start)?, None),
             GoalSource::Onnx(onnx) => {
                 let maps = map.topdown();
+                // The policy reads H in units of one object's largest score, unclipped (the map keeps the sum).
+                let disagreement = maps.policy_disagreement();
                 let started = Instant::now();
                 let out = onnx.policy.run(&PolicyInput {
-                    disagreement: &maps.disagreement,
+                    disagreement: &disagreement,
                     explored: &maps.explored,
                     yaw_rad: maps.agent_yaw_rad,
                 })?;

@@ -54,6 +54,11 @@ pub struct Inputs {
 }
 
 impl Inputs {
+    /// Detections left out of fused frames so far, by reason (in the converter or in the map).
+    pub fn detection_drops(&self) -> lookaround_map::DetectionDrops {
+        self.ingest.detection_drops(&self.map)
+    }
+
     /// Opens the three input ports bound in `bindings` and an empty map configured by `map`; frames are
     /// paired by a synchroniser configured by `sync`. Nothing is recorded until [`Inputs::record`].
     pub fn open(

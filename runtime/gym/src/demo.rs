@@ -447,7 +447,8 @@ fn picture(
             let c = ((wx - maps.window_min_xy_m[0]) / maps.cell_m).floor();
             let r = ((wy - maps.window_min_xy_m[1]) / maps.cell_m).floor();
             if c >= 0.0 && r >= 0.0 && (c as usize) < maps.k && (r as usize) < maps.k {
-                let h = maps.disagreement[r as usize * maps.k + c as usize];
+                // H is a sum of scores: one maximally uncertain object is full strength.
+                let h = maps.disagreement[r as usize * maps.k + c as usize] / maps.score_max as f32;
                 if h > 0.0 {
                     view.canvas
                         .blend(x as i64, y as i64, [255, 0, 0], 0.25 + 0.6 * h.min(1.0));

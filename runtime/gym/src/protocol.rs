@@ -169,8 +169,9 @@ pub fn write_reply(out: &mut impl Write, reply: &Reply, maps: &TopDownMaps) -> s
     head.extend_from_slice(&reply.reward.to_le_bytes());
     head.push(u8::from(reply.done));
     head.extend_from_slice(&(info.len() as u32).to_le_bytes());
+    // H as the policy reads it: in units of one object's largest score, unclipped.
     let planes: Vec<u8> = maps
-        .disagreement
+        .policy_disagreement()
         .iter()
         .chain(&maps.explored)
         .flat_map(|x| x.to_le_bytes())
