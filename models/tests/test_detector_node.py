@@ -6,7 +6,6 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 import lcm
@@ -81,103 +80,75 @@ def test_missing_weights_stop_the_start(tmp_path):
     assert r.returncode != 0 and str(junk) in r.stderr
 
 
-def test_node_over_lcm(weights):
+def test_node_over_lcm(weights, lcm_listen, detector_node):
     types = lcm_types.load()
-    lc = lcm.LCM(URL)
-    got: dict[str, list] = {"dets": [], "status": []}
-    lc.subscribe("LOOKAROUND_DETECTIONS", lambda _c, d: got["dets"].append(types.detections_t.decode(d)))
-    lc.subscribe("LOOKAROUND_DETECTOR_STATUS", lambda _c, d: got["status"].append(types.status_t.decode(d)))
-    stop = threading.Event()
-
-    def pump():
-        while not stop.is_set():
-            lc.handle_timeout(50)
-
-    threading.Thread(target=pump, daemon=True).start()
-    node = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "lookaround_models.detector.node",
-            "--weights",
-            str(weights),
-            "--url",
-            URL,
-            "--score-threshold",
-            "0.0",
-            "--status-period-s",
-            "0.5",
-        ],
-        stderr=subprocess.PIPE,
-        text=True,
+    got = lcm_listen(
+        URL, {"LOOKAROUND_DETECTIONS": types.detections_t, "LOOKAROUND_DETECTOR_STATUS": types.status_t}
     )
-    try:
-        deadline = time.monotonic() + 120
-        while not got["status"]:
-            assert node.poll() is None, node.stderr.read()
-            assert time.monotonic() < deadline, "no status from the node"
+    lc = lcm.LCM(URL)
+    node = detector_node(weights, URL, "--score-threshold", "0.0", "--status-period-s", "0.5")
+    deadline = time.monotonic() + 120
+    while not got["LOOKAROUND_DETECTOR_STATUS"]:
+        assert node.poll() is None, node.stderr.read()
+        assert time.monotonic() < deadline, "no status from the node"
+        time.sleep(0.1)
+
+    def counters():
+        s = got["LOOKAROUND_DETECTOR_STATUS"][-1]
+        return {c.name: c.value for c in s.counters}, s
+
+    def wait_for(what, pred, timeout_s=60):
+        deadline = time.monotonic() + timeout_s
+        while not pred():
+            assert node.poll() is None, f"the node exited: {node.stderr.read()}"
+            assert time.monotonic() < deadline, f"{what}: {counters()[0]}"
             time.sleep(0.1)
 
-        def counters():
-            s = got["status"][-1]
-            return {c.name: c.value for c in s.counters}, s
+    # One at a time: the node keeps only the newest waiting frame (a burst is counted dropped_behind).
+    bad_size = frame(types, 8)
+    bad_size.color_rgb8 = bad_size.color_rgb8[:-3]
+    bad_size.color_size -= 3
+    nan = frame(types, 9)
+    nan.fx_px = math.nan
+    for counter, data in (
+        ("bad_encoding", bad_size.encode()),
+        ("bad_intrinsics", nan.encode()),
+        ("bad_decode", b"\x00" * 40),
+    ):
+        lc.publish("LOOKAROUND_RGBD", data)
+        wait_for(f"{counter} not counted", lambda c=counter: counters()[0].get(c, 0) >= 1)
+    wait_for(
+        "the bad frame not named in a status",
+        lambda: any(
+            "frame 9: intrinsics" in st.health_detail and st.health == st.HEALTH_DEGRADED
+            for st in got["LOOKAROUND_DETECTOR_STATUS"]
+        ),
+    )
+    good = frame(types, 7)
+    lc.publish("LOOKAROUND_RGBD", good.encode())
+    wait_for("no detections for the good frame", lambda: got["LOOKAROUND_DETECTIONS"])
+    d = got["LOOKAROUND_DETECTIONS"][0]
+    assert (d.stamp_ns, d.frame_sequence, d.width, d.height) == (good.stamp_ns, 7, 64, 48)
+    assert d.class_names == ["couch", "potted_plant", "bed", "dining_table", "toilet", "tv"]
+    assert d.num_detections > 0
+    for det in d.detections:
+        assert det.num_scores == 7 and abs(sum(det.class_scores) - 1) < 1e-4
+        assert det.class_id == int(np.argmax(det.class_scores[:6]))
+        assert det.score == pytest.approx(det.class_scores[det.class_id])
+        assert sum(det.mask.runs) == det.mask.width * det.mask.height
+    wait_for("frames_out not reported", lambda: counters()[0].get("frames_out", 0) >= 1)
+    c, s = counters()
+    assert c["frames_in"] == 4 and c["dropped_behind"] == 0
+    assert s.stages[0].name == "detect"
 
-        def wait_for(what, pred, timeout_s=60):
-            deadline = time.monotonic() + timeout_s
-            while not pred():
-                assert node.poll() is None, f"the node exited: {node.stderr.read()}"
-                assert time.monotonic() < deadline, f"{what}: {counters()[0]}"
-                time.sleep(0.1)
-
-        # One at a time: the node keeps only the newest waiting frame (a burst is counted dropped_behind).
-        bad_size = frame(types, 8)
-        bad_size.color_rgb8 = bad_size.color_rgb8[:-3]
-        bad_size.color_size -= 3
-        nan = frame(types, 9)
-        nan.fx_px = math.nan
-        for counter, data in (
-            ("bad_encoding", bad_size.encode()),
-            ("bad_intrinsics", nan.encode()),
-            ("bad_decode", b"\x00" * 40),
-        ):
-            lc.publish("LOOKAROUND_RGBD", data)
-            wait_for(f"{counter} not counted", lambda c=counter: counters()[0].get(c, 0) >= 1)
-        wait_for(
-            "the bad frame not named in a status",
-            lambda: any(
-                "frame 9: intrinsics" in st.health_detail and st.health == st.HEALTH_DEGRADED
-                for st in got["status"]
-            ),
-        )
-        good = frame(types, 7)
-        lc.publish("LOOKAROUND_RGBD", good.encode())
-        wait_for("no detections for the good frame", lambda: got["dets"])
-        d = got["dets"][0]
-        assert (d.stamp_ns, d.frame_sequence, d.width, d.height) == (good.stamp_ns, 7, 64, 48)
-        assert d.class_names == ["couch", "potted_plant", "bed", "dining_table", "toilet", "tv"]
-        assert d.num_detections > 0
-        for det in d.detections:
-            assert det.num_scores == 7 and abs(sum(det.class_scores) - 1) < 1e-4
-            assert det.class_id == int(np.argmax(det.class_scores[:6]))
-            assert det.score == pytest.approx(det.class_scores[det.class_id])
-            assert sum(det.mask.runs) == det.mask.width * det.mask.height
-        wait_for("frames_out not reported", lambda: counters()[0].get("frames_out", 0) >= 1)
-        c, s = counters()
-        assert c["frames_in"] == 4 and c["dropped_behind"] == 0
-        assert s.stages[0].name == "detect"
-
-        model_id = c["model_id"]
-        weights.write_bytes(b"broken")  # a reload from a bad file keeps the running model
-        node.send_signal(signal.SIGHUP)
-        wait_for("SIGHUP with a broken file not counted", lambda: counters()[0].get("reload_failed", 0) >= 1)
-        assert counters()[0]["model_id"] == model_id and node.poll() is None
-        config = DetectorConfig(score_thresh=0.0)
-        torch.manual_seed(1)
-        save_weights(weights, build_detector(config), config)
-        node.send_signal(signal.SIGHUP)
-        wait_for("SIGHUP did not reload", lambda: counters()[0].get("reloads", 0) >= 1)
-        assert counters()[0]["model_id"] != model_id
-    finally:
-        node.terminate()
-        node.wait(30)
-        stop.set()
+    model_id = c["model_id"]
+    weights.write_bytes(b"broken")  # a reload from a bad file keeps the running model
+    node.send_signal(signal.SIGHUP)
+    wait_for("SIGHUP with a broken file not counted", lambda: counters()[0].get("reload_failed", 0) >= 1)
+    assert counters()[0]["model_id"] == model_id and node.poll() is None
+    config = DetectorConfig(score_thresh=0.0)
+    torch.manual_seed(1)
+    save_weights(weights, build_detector(config), config)
+    node.send_signal(signal.SIGHUP)
+    wait_for("SIGHUP did not reload", lambda: counters()[0].get("reloads", 0) >= 1)
+    assert counters()[0]["model_id"] != model_id
