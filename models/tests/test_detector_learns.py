@@ -1,4 +1,4 @@
-"""The detector learns at a tiny scale: a few dozen simulator images, a fixed seed, about a minute of CPU.
+"""The detector learns at a tiny scale: 144 simulator images, a fixed seed, a few minutes of one core.
 
 Real programs throughout: the dataset is recorded by ``lookaround run`` + ``lookaround sim`` over loopback LCM
 (``detector.dataset``), the network is trained by ``detector.train`` and scored by faster-coco-eval. The
