@@ -3,8 +3,9 @@
 No Rust change is needed to put the node in the loop: the simulator and the daemon read their own config
 files, so the simulator's synthetic detections go to a channel nobody reads (``[ports.detections]`` in the
 sim's file) and the daemon reads ``LOOKAROUND_DETECTIONS``, which only the node publishes. The node runs a
-seeded untrained network (whose class probabilities sit near 1/7), so this file lowers the node's and the
-map's score thresholds to 0: the test is of the wire and the fusion, not of the weights. The daemon's
+seeded untrained network (class probabilities near 1/7, speckled masks), so this file lowers the node's and
+the map's score thresholds to 0 and turns the map's mask erosion off: the test is of the wire and the fusion,
+not of the weights. The daemon's
 ``LOOKAROUND_DISAGREEMENT`` is decoded with the real ``lcm`` and lcm-gen types and must hold objects whose
 score vectors are the node's (seven entries, background last).
 """
@@ -39,7 +40,7 @@ def test_sim_node_daemon(tmp_path, lookaround_bin, lcm_listen, detector_node):
     write_toml(
         {
             "lcm": {"url": URL},
-            "map": {"score_threshold": 0.0},
+            "map": {"score_threshold": 0.0, "erosion_px": 1},
             "sync": {"deadline_ns": 5_000_000_000},
             "daemon": {"disagreement_period_s": 1.0},
         },
