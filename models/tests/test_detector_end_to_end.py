@@ -61,7 +61,7 @@ def test_sim_node_daemon(tmp_path, lookaround_bin, lcm_listen, detector_node):
         [str(lookaround_bin), "run", "--config", str(run_toml)], stderr=subprocess.PIPE, text=True
     )
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 600  # torch's import alone took minutes on a loaded 2-core machine
         while not (got["LOOKAROUND_STATUS"] and got["LOOKAROUND_DETECTOR_STATUS"]):  # both up and subscribed
             assert node.poll() is None and daemon.poll() is None, "the node or the daemon exited at start"
             assert time.monotonic() < deadline, "no status from the node or the daemon"

@@ -87,7 +87,7 @@ def test_node_over_lcm(weights, lcm_listen, detector_node):
     )
     lc = lcm.LCM(URL)
     node = detector_node(weights, URL, "--score-threshold", "0.0", "--status-period-s", "0.5")
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 600
     while not got["LOOKAROUND_DETECTOR_STATUS"]:
         assert node.poll() is None, node.stderr.read()
         assert time.monotonic() < deadline, "no status from the node"
