@@ -151,7 +151,7 @@ class FrameTap:
         try:
             msg = self.types.rgbd_frame_t.decode(data)
             rgb = np.frombuffer(msg.color_rgb8, np.uint8).reshape(msg.height, msg.width, 3)
-        except (OSError, ValueError) as e:
+        except Exception as e:  # lcm-gen decode raises ValueError or struct.error; reshape ValueError
             self.bad += 1
             print(f"dataset: bad RGB-D frame ({e})", file=sys.stderr)
             return
