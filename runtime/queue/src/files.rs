@@ -17,9 +17,33 @@ pub const RECOVER: &str = ".mcap.recover";
 /// Suffix of a file set aside because nothing in it could be read.
 pub const CORRUPT: &str = ".mcap.corrupt";
 
-/// `session-<start>-<seq>` for a session that started `start_unix_ns` after the epoch.
-pub(crate) fn stem(start_unix_ns: i64, seq: u32) -> String {
-    format!("session-{}-{seq:05}", utc_stamp(start_unix_ns))
+/// `session-<start>`, or `session-<start>_NN` (NN from 01) when a session of `dir` already has that name
+/// (two runs started in the same second): a name no file of `dir` uses yet. `_` sorts after `-`, so the
+/// later session still sorts after the earlier.
+pub(crate) fn free_session_name(dir: &Path, start_unix_ns: i64) -> Result<String, QueueError> {
+    let base = format!("session-{}", utc_stamp(start_unix_ns));
+    let mut taken = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(QueueError::io(dir))? {
+        let entry = entry.map_err(QueueError::io(dir))?;
+        if let Some(name) = entry.file_name().to_str()
+            && let Some((session, _)) = name.rsplit_once('-')
+            && session.starts_with(&base)
+        {
+            taken.push(session.to_owned());
+        }
+    }
+    let mut name = base.clone();
+    let mut n = 0u32;
+    while taken.contains(&name) {
+        n += 1;
+        name = format!("{base}_{n:02}");
+    }
+    Ok(name)
+}
+
+/// `<session>-<seq>`, the name of a session's file without its suffix.
+pub(crate) fn stem(session: &str, seq: u32) -> String {
+    format!("{session}-{seq:05}")
 }
 
 /// `YYYYMMDDTHHMMSSZ` of a Unix time in nanoseconds (file names).
@@ -115,8 +139,16 @@ mod tests {
         assert_eq!(utc_stamp(1_700_000_000_123_456_789), "20231114T221320Z");
         assert_eq!(utc_display(1_700_000_000_123_456_789), "2023-11-14 22:13:20.123");
         assert_eq!(utc_display(0), "1970-01-01 00:00:00.000");
-        assert_eq!(stem(0, 7), "session-19700101T000000Z-00007");
-        assert!(stem(1_700_000_000_000_000_000, 99_999) < stem(1_700_000_001_000_000_000, 0));
+        assert_eq!(
+            stem("session-19700101T000000Z", 7),
+            "session-19700101T000000Z-00007"
+        );
+        let (a, b) = ("session-20231114T221320Z", "session-20231114T221321Z");
+        assert!(stem(a, 99_999) < stem(b, 0));
+        assert!(
+            stem(a, 99_999) < stem(&format!("{a}_01"), 0),
+            "a second session of the same second sorts later"
+        );
     }
 
     #[test]

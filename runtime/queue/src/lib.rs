@@ -8,7 +8,8 @@
 //! data, the fingerprint in the channel metadata.
 //!
 //! Reading back: every message of a file in order ([`read_messages`], which also reads what a crash left),
-//! a file's topics, counts and time range ([`inspect`]), the sessions of a directory ([`sessions`]).
+//! a file's topics, counts and time range ([`inspect`]), the sessions of a directory ([`sessions`]), and
+//! the check the nightly job starts with ([`verify`]: set-aside files reported, not failing).
 //!
 //! Not for: transport (the daemon hands plain records in; this crate knows no LCM URL or port), decoding or
 //! exporting for people (`lookaround queue` does that), or threads (the caller owns the thread; see
@@ -17,7 +18,8 @@
 //! Crash-safety rule: a file is written as `*.mcap.part` and renamed to `*.mcap` only once its summary is
 //! synced; every finished chunk is synced; so a kill or power cut loses at most the chunk being written, and
 //! the next [`FrameQueue::open`] rewrites the complete chunks of every `*.mcap.part` into a proper `*.mcap`
-//! (or renames it `*.mcap.corrupt` if nothing is readable: never deletes it).
+//! (removes it if it ended before its first chunk was complete; renames it `*.mcap.corrupt` if it is
+//! damaged with nothing readable: never deletes that).
 
 mod config;
 mod error;
@@ -26,14 +28,17 @@ mod keyframe;
 mod queue;
 mod read;
 mod recover;
+mod verify;
 
 pub use config::{KeyframeConfig, QueueConfig};
 pub use error::QueueError;
 pub use keyframe::{Keyframer, Pose2};
 pub use queue::{
-    FINGERPRINT_KEY, FrameQueue, LCM_ENCODING, MAX_CHANNELS, QueueStats, Record, Written, free_bytes,
+    FINGERPRINT_KEY, FrameQueue, LCM_ENCODING, MAX_CHANNELS, QueueStats, RETRY_INTERVAL, Record, Written,
+    free_bytes,
 };
 pub use read::{
     End, FileInfo, FileState, MessageView, Session, TopicCount, inspect, read_messages, sessions,
 };
-pub use recover::{Recovery, recover_part};
+pub use recover::{RECOVERY_ZSTD_LEVEL, Recovery, recover_part};
+pub use verify::{FileVerdict, Verdict, VerifyReport, verify, verify_file};

@@ -6,6 +6,7 @@ use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
 
 use lcm_types::Message;
 use mcap::records::MessageHeader;
@@ -49,6 +50,9 @@ pub enum Written {
     Kept,
     /// Recording is stopped because free disk is below `free_floor_bytes`; the record was dropped.
     DroppedLowDisk,
+    /// Recording is stopped after a write error until the disk has room again
+    /// ([`FrameQueue::stopped_reason`] says why); the record was dropped.
+    DroppedAfterError,
 }
 
 /// Counters for STATUS; all since [`FrameQueue::open`].
@@ -70,10 +74,21 @@ pub struct QueueStats {
     pub files_deleted_for_budget: u64,
     /// Unfinished files found at open whose complete chunks were kept.
     pub files_recovered: u64,
-    /// Unfinished files found at open with nothing readable, renamed `*.mcap.corrupt`.
+    /// Unfinished files found at open with nothing readable and damaged, renamed `*.mcap.corrupt`.
     pub files_set_aside: u64,
-    /// I/O or MCAP errors while writing; the file in hand is abandoned (recovered at the next open).
+    /// Unfinished files found at open that ended before their first chunk was complete, removed.
+    pub files_recovered_empty: u64,
+    /// I/O or MCAP errors while writing; the file in hand is abandoned (recovered at the next open, or
+    /// removed at once if no chunk of it was complete) and recording stops until the disk has room.
     pub write_errors: u64,
+    /// Times recording stopped after a write error (one per episode, however many records it drops).
+    pub recording_stopped_write_error: u64,
+    /// Records dropped while stopped after a write error.
+    pub messages_dropped_write_error: u64,
+    /// Whether recording is stopped after a write error right now.
+    pub write_error_stop: bool,
+    /// Abandoned files removed because not one chunk of them was complete.
+    pub files_removed_empty: u64,
     /// Times recording stopped because free disk fell below `free_floor_bytes`.
     pub recording_stopped_low_disk: u64,
     /// Records dropped while stopped for low disk.
@@ -125,6 +140,8 @@ struct OpenFile {
     accounted_bytes: u64,
     chunk_payload_bytes: u64,
     chunk_first_log_ns: Option<u64>,
+    /// Chunks finished and synced: with none, an abandoned file holds nothing to recover.
+    chunks_synced: u64,
 }
 
 impl std::fmt::Debug for OpenFile {
@@ -152,7 +169,17 @@ pub struct FrameQueue {
     stats: QueueStats,
     complete_bytes: u64,
     recoveries: Vec<Recovery>,
+    /// `session-<start>` (with `_NN` if another session started in the same second), chosen at the first
+    /// file.
+    session: Option<String>,
+    /// Set by a write error: why, and when.
+    stopped: Option<(String, Instant)>,
+    retry_interval: Duration,
 }
+
+/// How long recording stays stopped after a write error before a write may try a new file (when the disk
+/// has room for two chunks).
+pub const RETRY_INTERVAL: Duration = Duration::from_secs(1);
 
 impl FrameQueue {
     /// Opens the queue in `config.dir` for a session starting now (wall clock): creates the directory,
@@ -167,6 +194,17 @@ impl FrameQueue {
 
     /// [`FrameQueue::open`] for a session that started `session_start_unix_ns` (names its files).
     pub fn open_at(config: QueueConfig, session_start_unix_ns: i64) -> Result<Self, QueueError> {
+        Self::open_reporting(config, session_start_unix_ns, &mut |_, _| {})
+    }
+
+    /// [`FrameQueue::open_at`], calling `before_recovery(part, bytes)` before each unfinished file is
+    /// recovered, so a service can extend its start timeout (systemd `EXTEND_TIMEOUT_USEC`) by what that
+    /// file will take (see the crate README, Recovery time).
+    pub fn open_reporting(
+        config: QueueConfig,
+        session_start_unix_ns: i64,
+        before_recovery: &mut dyn FnMut(&Path, u64),
+    ) -> Result<Self, QueueError> {
         config.validate()?;
         std::fs::create_dir_all(&config.dir).map_err(QueueError::io(&config.dir))?;
         let mut queue = FrameQueue {
@@ -178,8 +216,11 @@ impl FrameQueue {
             stats: QueueStats::default(),
             complete_bytes: 0,
             recoveries: Vec::new(),
+            session: None,
+            stopped: None,
+            retry_interval: RETRY_INTERVAL,
         };
-        queue.recover_leftovers()?;
+        queue.recover_leftovers(before_recovery)?;
         queue.enforce_budget()?;
         queue.check_disk();
         Ok(queue)
@@ -194,8 +235,33 @@ impl FrameQueue {
     pub fn stats(&self) -> QueueStats {
         QueueStats {
             queue_bytes: self.complete_bytes + self.current_len(),
+            write_error_stop: self.stopped.is_some(),
             ..self.stats
         }
+    }
+
+    /// Why recording is stopped right now, if it is: the write error that stopped it, or the free-disk
+    /// floor. `None` once recording has resumed.
+    pub fn stopped_reason(&self) -> Option<String> {
+        if let Some((error, _)) = &self.stopped {
+            return Some(format!(
+                "recording stopped after a write error ({error}); it resumes when {} has room",
+                self.config.dir.display()
+            ));
+        }
+        self.stats.low_disk.then(|| {
+            format!(
+                "recording stopped: free disk in {} below queue.free_floor_bytes = {}",
+                self.config.dir.display(),
+                self.config.free_floor_bytes
+            )
+        })
+    }
+
+    /// How long recording stays stopped after a write error before it tries again ([`RETRY_INTERVAL`]
+    /// by default); for tests and tools.
+    pub fn set_retry_interval(&mut self, interval: Duration) {
+        self.retry_interval = interval;
     }
 
     /// The configuration in force.
@@ -247,8 +313,11 @@ impl FrameQueue {
     }
 
     /// Writes one record; rotates, enforces the budget and finishes chunks as the configuration says. An error
-    /// is counted in `write_errors` and abandons the file in hand (its complete chunks are recovered at the
-    /// next open); the next write starts a new file.
+    /// is counted in `write_errors`, returned, and abandons the file in hand (its complete chunks are
+    /// recovered at the next open; a file without one is removed at once), and recording stops: later
+    /// records are dropped ([`Written::DroppedAfterError`]) until [`RETRY_INTERVAL`] has passed and the
+    /// disk has room for two chunks; then one new file is tried. So a full disk costs one file, not one
+    /// per record.
     pub fn write(&mut self, record: &Record<'_>) -> Result<Written, QueueError> {
         if record.data.len() as u64 > self.config.file_max_bytes {
             return Err(QueueError::TooLarge {
@@ -261,11 +330,34 @@ impl FrameQueue {
             self.stats.messages_dropped_low_disk += 1;
             return Ok(Written::DroppedLowDisk);
         }
-        let result = self.write_inner(record);
-        if result.is_err() {
-            self.abandon_file();
+        if self
+            .stopped
+            .as_ref()
+            .is_some_and(|(_, since)| since.elapsed() < self.retry_interval || !self.room_to_retry())
+        {
+            self.stats.messages_dropped_write_error += 1;
+            return Ok(Written::DroppedAfterError);
         }
-        result.map(|()| Written::Kept)
+        match self.write_inner(record) {
+            Ok(()) => {
+                self.stopped = None;
+                Ok(Written::Kept)
+            }
+            Err(e) => {
+                self.abandon_file();
+                if self.stopped.is_none() {
+                    self.stats.recording_stopped_write_error += 1;
+                }
+                self.stopped = Some((e.to_string(), Instant::now()));
+                Err(e)
+            }
+        }
+    }
+
+    /// Whether the disk has room for two chunks (what a retry after a write error needs). A failed
+    /// `statvfs` says yes: the retry itself will tell.
+    fn room_to_retry(&self) -> bool {
+        free_bytes(&self.config.dir).map_or(true, |free| free >= self.config.chunk_bytes.saturating_mul(2))
     }
 
     fn write_inner(&mut self, record: &Record<'_>) -> Result<(), QueueError> {
@@ -371,10 +463,18 @@ impl FrameQueue {
 
     fn new_file(&mut self, first_log_ns: u64) -> Result<OpenFile, QueueError> {
         let dir = self.config.dir.clone();
-        let mut stem = files::stem(self.session_start_ns, self.next_seq);
+        let session = match &self.session {
+            Some(session) => session.clone(),
+            None => {
+                let session = files::free_session_name(&dir, self.session_start_ns)?;
+                self.session = Some(session.clone());
+                session
+            }
+        };
+        let mut stem = files::stem(&session, self.next_seq);
         while files::stem_taken(&dir, &stem) {
             self.next_seq = self.next_seq.saturating_add(1);
-            stem = files::stem(self.session_start_ns, self.next_seq);
+            stem = files::stem(&session, self.next_seq);
         }
         self.next_seq = self.next_seq.saturating_add(1);
         let part = dir.join(format!("{stem}{PART}"));
@@ -399,6 +499,7 @@ impl FrameQueue {
             accounted_bytes: 0,
             chunk_payload_bytes: 0,
             chunk_first_log_ns: None,
+            chunks_synced: 0,
         })
     }
 
@@ -433,16 +534,23 @@ impl FrameQueue {
         }
     }
 
-    /// Drops the file in hand after an error, leaving its `.part` for recovery at the next open.
+    /// Drops the file in hand after an error, leaving its `.part` for recovery at the next open, or
+    /// removing it if not one chunk of it was complete (nothing in it could be recovered).
     fn abandon_file(&mut self) {
         self.stats.write_errors += 1;
         if let Some(file) = self.file.take() {
             // into_inner skips the summary, so nothing more is written to a file that just failed.
             drop(file.writer.into_inner());
+            // A removal that fails leaves the file to the next open, which removes it then.
+            if file.chunks_synced == 0 && std::fs::remove_file(&file.part).is_ok() {
+                self.stats.files_removed_empty += 1;
+                let dir = file.part.parent().unwrap_or(Path::new("."));
+                let _ = files::sync_dir(dir);
+            }
         }
     }
 
-    fn recover_leftovers(&mut self) -> Result<(), QueueError> {
+    fn recover_leftovers(&mut self, before_recovery: &mut dyn FnMut(&Path, u64)) -> Result<(), QueueError> {
         let dir = self.config.dir.clone();
         for orphan in files::list(&dir, RECOVER)? {
             let part = files::with_suffix(&orphan, RECOVER, PART);
@@ -453,15 +561,18 @@ impl FrameQueue {
             }
         }
         let limit = self.config.record_limit_bytes();
+        let options = self
+            .write_options()
+            .compression_level(crate::recover::RECOVERY_ZSTD_LEVEL)
+            .chunk_size(Some(self.config.chunk_bytes));
         for part in files::list(&dir, PART)? {
-            let recovery = recover_part(
-                &part,
-                self.write_options().chunk_size(Some(self.config.chunk_bytes)),
-                limit,
-            )?;
+            let bytes = std::fs::metadata(&part).map_err(QueueError::io(&part))?.len();
+            before_recovery(&part, bytes);
+            let recovery = recover_part(&part, options.clone(), limit)?;
             match recovery {
                 Recovery::Recovered { .. } => self.stats.files_recovered += 1,
                 Recovery::SetAside { .. } => self.stats.files_set_aside += 1,
+                Recovery::Removed { .. } => self.stats.files_recovered_empty += 1,
             }
             self.recoveries.push(recovery);
         }
@@ -539,6 +650,7 @@ fn finish_chunk(file: &mut OpenFile) -> Result<(), QueueError> {
     }
     file.writer.flush().map_err(QueueError::mcap(&file.part))?;
     file.sync.sync_data().map_err(QueueError::io(&file.part))?;
+    file.chunks_synced += 1;
     file.chunk_payload_bytes = 0;
     file.chunk_first_log_ns = None;
     Ok(())

@@ -50,10 +50,13 @@ pub enum End {
 }
 
 /// Hands every record of `path` (schemas, channels, messages, ...) to `each` in file order, as
-/// [`read_messages`] does for messages; shared with the recovery of unfinished files.
+/// [`read_messages`] does for messages; shared with the recovery of unfinished files. `cut` is set when
+/// the reading stopped because the file ends inside a record (what an interrupted write leaves), as
+/// opposed to damage.
 pub(crate) fn read_records<E>(
     path: &Path,
     record_limit_bytes: usize,
+    cut: &mut bool,
     mut each: impl FnMut(Record<'_>) -> Result<(), E>,
 ) -> Result<Result<End, E>, QueueError> {
     let mut input = File::open(path).map_err(QueueError::io(path))?;
@@ -65,6 +68,8 @@ pub(crate) fn read_records<E>(
     while let Some(event) = reader.next_event() {
         let (opcode, data) = match event {
             Err(e) => {
+                // EOF inside a chunk shows as the chunk ending early.
+                *cut = matches!(e, mcap::McapError::UnexpectedEof | mcap::McapError::UnexpectedEoc);
                 return Ok(Ok(End::Stopped {
                     reason: e.to_string(),
                 }));
@@ -109,7 +114,7 @@ pub fn read_messages<E>(
     // Schema id -> name; channel id -> (topic, schema name, fingerprint).
     let mut schemas: HashMap<u16, String> = HashMap::new();
     let mut channels: HashMap<u16, (String, String, Option<u64>)> = HashMap::new();
-    let walked = read_records(path, record_limit_bytes, |record| {
+    let walked = read_records(path, record_limit_bytes, &mut false, |record| {
         match record {
             Record::Schema { header, .. } => {
                 schemas.insert(header.id, header.name);

@@ -292,7 +292,8 @@ fn below_the_free_disk_floor_recording_stops_and_says_so() {
 }
 
 /// Cuts a complete file at arbitrary offsets and recovers each cut as a `.part`: exactly the messages of the
-/// chunks that end at or before the cut come back, in order; with none, the file is set aside.
+/// chunks that end at or before the cut come back, in order; with none, the file (cut short, not damaged)
+/// is removed.
 #[test]
 fn recovery_of_a_cut_file_keeps_exactly_the_complete_chunks() {
     let source_dir = tempfile::tempdir().unwrap();
@@ -341,13 +342,13 @@ fn recovery_of_a_cut_file_keeps_exactly_the_complete_chunks() {
                             .is_some()
                     );
                 }
-                [Recovery::SetAside { path }] => {
+                [Recovery::Removed { path }] => {
                     assert!(
                         expected.is_empty(),
                         "cut at {cut} lost {} messages",
                         expected.len()
                     );
-                    assert_eq!(std::fs::read(path).unwrap(), &bytes[..cut]);
+                    assert!(!path.exists());
                 }
                 other => panic!("cut at {cut}: {other:?}"),
             }
@@ -432,4 +433,219 @@ fn reading_back_lists_sessions_counts_topics_and_reads_a_cut_file_to_its_last_ch
     // A reader callback's error stops the reading and comes back.
     let stopped = lookaround_queue::read_messages(&first[0].path, LIMIT, |_| Err("enough")).unwrap();
     assert_eq!(stopped, Err("enough"));
+}
+
+// ---- Faults: a full disk, empty leftovers, verification, session names ----
+
+/// A small tmpfs mounted for one test (the test runs as root), unmounted when dropped.
+struct SmallFs {
+    dir: tempfile::TempDir,
+}
+
+impl SmallFs {
+    /// `None` (with the reason printed) where mounting is not allowed.
+    fn mount(bytes: u64) -> Option<Self> {
+        let dir = tempfile::tempdir().unwrap();
+        let status = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={bytes}"), "tmpfs"])
+            .arg(dir.path())
+            .status();
+        match status {
+            Ok(s) if s.success() => Some(Self { dir }),
+            other => {
+                eprintln!(
+                    "SKIPPED: cannot mount a {bytes}-byte tmpfs on {} ({other:?}); needs root",
+                    dir.path().display()
+                );
+                None
+            }
+        }
+    }
+
+    fn path(&self) -> &Path {
+        self.dir.path()
+    }
+
+    /// Fills the filesystem with one file; returns its path.
+    fn fill(&self) -> PathBuf {
+        use std::io::Write as _;
+        let path = self.path().join("filler");
+        let mut f = std::fs::File::create(&path).unwrap();
+        let block = vec![0xA5u8; 4096];
+        while f.write_all(&block).is_ok() {}
+        let _ = f.sync_all();
+        path
+    }
+}
+
+impl Drop for SmallFs {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount").arg(self.dir.path()).status();
+    }
+}
+
+/// Every session file of `dir`, in any state.
+fn session_files(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.unwrap().file_name().into_string().ok())
+        .filter(|n| n.starts_with("session-"))
+        .collect();
+    names.sort();
+    names
+}
+
+#[test]
+fn a_full_disk_costs_one_file_and_recording_resumes_when_it_frees() {
+    let Some(fs) = SmallFs::mount(1 << 20) else { return };
+    let mut queue = FrameQueue::open_at(small_config(fs.path()), SESSION_NS).unwrap();
+    queue.set_retry_interval(std::time::Duration::ZERO);
+    for i in 0..20 {
+        assert_eq!(write_noise(&mut queue, i, 1000, 1_000_000), Written::Kept);
+    }
+    let filler = fs.fill();
+    let mut errors = 0;
+    for i in 20..220 {
+        let data = noise(1000, i);
+        let record = Record {
+            channel: "NOISE",
+            type_name: "lookaround.noise_t",
+            schema_text: "package lookaround; struct noise_t { byte b[4]; }",
+            fingerprint: 0x0123_4567_89ab_cdef,
+            log_time_ns: T0_NS + i * 1_000_000,
+            data: &data,
+        };
+        match queue.write(&record) {
+            Ok(Written::Kept) | Ok(Written::DroppedAfterError) => {}
+            Ok(other) => panic!("{other:?}"),
+            Err(_) => errors += 1,
+        }
+    }
+    let stats = queue.stats();
+    assert_eq!(errors, 1, "one error, then recording stops: {stats:?}");
+    assert_eq!(stats.recording_stopped_write_error, 1);
+    assert!(stats.write_error_stop);
+    assert!(stats.messages_dropped_write_error > 100);
+    assert!(queue.stopped_reason().unwrap().contains("write error"));
+    let during = session_files(fs.path());
+    assert!(during.len() <= 2, "files while the disk was full: {during:?}");
+
+    std::fs::remove_file(&filler).unwrap();
+    for i in 220..240 {
+        assert_eq!(write_noise(&mut queue, i, 1000, 1_000_000), Written::Kept);
+    }
+    assert!(queue.stopped_reason().is_none(), "resumed");
+    assert!(!queue.stats().write_error_stop);
+    queue.close().unwrap();
+    let after = session_files(fs.path());
+    assert!(after.len() <= 3, "files after the episode: {after:?}");
+
+    let reopened = FrameQueue::open_at(small_config(fs.path()), SESSION_NS + 1).unwrap();
+    assert_eq!(reopened.stats().files_set_aside, 0);
+    drop(reopened);
+    let names = session_files(fs.path());
+    assert!(!names.iter().any(|n| n.ends_with(files::CORRUPT)), "{names:?}");
+    assert!(!names.iter().any(|n| n.ends_with(files::PART)), "{names:?}");
+    let kept: usize = complete(fs.path()).iter().map(|p| messages(p).len()).sum();
+    assert!(
+        kept >= 20,
+        "the records before and after the full disk are kept: {kept}"
+    );
+}
+
+#[test]
+fn empty_unfinished_files_are_removed_not_set_aside() {
+    let dir = tempfile::tempdir().unwrap();
+    // What a write interrupted before its first chunk leaves: nothing, or the header alone.
+    std::fs::write(dir.path().join("session-20231114T221320Z-00000.mcap.part"), b"").unwrap();
+    let mut queue = FrameQueue::open_at(small_config(dir.path()), SESSION_NS).unwrap();
+    assert_eq!(queue.stats().files_recovered_empty, 1, "{:?}", queue.recoveries());
+    write_noise(&mut queue, 0, 100, 1);
+    let part = queue.current_file().unwrap().to_path_buf();
+    std::mem::forget(queue);
+    let header_only = std::fs::read(&part).unwrap();
+    assert!(!header_only.is_empty());
+    let queue = FrameQueue::open_at(small_config(dir.path()), SESSION_NS + 1).unwrap();
+    assert_eq!(queue.stats().files_set_aside, 0, "{:?}", queue.recoveries());
+    assert_eq!(queue.stats().files_recovered_empty, 1);
+    assert!(
+        queue
+            .recoveries()
+            .iter()
+            .all(|r| matches!(r, Recovery::Removed { .. })),
+        "{:?}",
+        queue.recoveries()
+    );
+    drop(queue);
+    assert!(
+        session_files(dir.path()).is_empty(),
+        "{:?}",
+        session_files(dir.path())
+    );
+}
+
+#[test]
+fn verify_reports_set_aside_files_without_failing_and_fails_a_damaged_complete_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut queue = FrameQueue::open_at(small_config(dir.path()), SESSION_NS).unwrap();
+    for i in 0..40 {
+        queue
+            .write_message("LOOKAROUND_ODOM", &Odometry::default(), T0_NS + i * 1_000_000)
+            .unwrap();
+    }
+    queue.close().unwrap();
+    let corrupt = dir.path().join("session-20231114T221319Z-00000.mcap.corrupt");
+    std::fs::write(&corrupt, b"not an mcap file at all").unwrap();
+    let report = lookaround_queue::verify(dir.path(), &[], LIMIT).unwrap();
+    assert_eq!(report.files.len(), 2);
+    assert_eq!(report.set_aside(), 1);
+    assert!(report.passed(), "{report:?}");
+    let good = complete(dir.path()).remove(0);
+    let verdict = report.files.iter().find(|f| f.path == good).unwrap();
+    assert_eq!(
+        (verdict.messages, &verdict.verdict),
+        (40, &lookaround_queue::Verdict::Ok)
+    );
+
+    // A flipped byte inside the first chunk: its CRC fails.
+    let mut bytes = std::fs::read(&good).unwrap();
+    let at = bytes.len() / 3;
+    bytes[at] ^= 0xFF;
+    std::fs::write(&good, &bytes).unwrap();
+    let report = lookaround_queue::verify(dir.path(), &[], LIMIT).unwrap();
+    assert_eq!(report.bad(), 1, "{report:?}");
+    assert!(!report.passed());
+}
+
+#[test]
+fn two_sessions_started_in_the_same_second_get_different_names() {
+    let dir = tempfile::tempdir().unwrap();
+    for start in [SESSION_NS, SESSION_NS + 400_000_000] {
+        let mut queue = FrameQueue::open_at(small_config(dir.path()), start).unwrap();
+        write_noise(&mut queue, 0, 100, 1);
+        queue.close().unwrap();
+    }
+    let sessions = lookaround_queue::sessions(dir.path()).unwrap();
+    let names: Vec<&str> = sessions.iter().map(|s| s.name.as_str()).collect();
+    assert_eq!(names, ["session-20231114T221320Z", "session-20231114T221320Z_01"]);
+}
+
+#[test]
+fn recovery_reports_each_unfinished_file_before_recovering_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut queue = FrameQueue::open_at(small_config(dir.path()), SESSION_NS).unwrap();
+    for i in 0..10 {
+        write_noise(&mut queue, i, 1000, 1);
+    }
+    queue.flush().unwrap();
+    let part = queue.current_file().unwrap().to_path_buf();
+    std::mem::forget(queue);
+    let size = std::fs::metadata(&part).unwrap().len();
+    let mut seen = Vec::new();
+    let queue = FrameQueue::open_reporting(small_config(dir.path()), SESSION_NS + 1, &mut |p, bytes| {
+        seen.push((p.to_path_buf(), bytes));
+    })
+    .unwrap();
+    assert_eq!(seen, [(part, size)]);
+    assert_eq!(queue.stats().files_recovered, 1);
 }
