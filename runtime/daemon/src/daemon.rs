@@ -189,6 +189,7 @@ impl Daemon {
             counters.push(("lcm_recv_errors".into(), l.recv_errors));
         }
         counters.extend(s.drops().map(|(n, v)| (n.to_owned(), v)));
+        counters.extend(s.time_events().map(|(n, v)| (n.to_owned(), v)));
         counters.extend(c.rejected.iter().map(|(n, v)| ((*n).to_owned(), *v)));
         counters.extend(
             self.inputs
@@ -217,6 +218,16 @@ impl Daemon {
                 ("queue_files_deleted_for_budget", q.files_deleted_for_budget),
                 ("queue_files_recovered", q.files_recovered),
                 ("queue_files_set_aside", q.files_set_aside),
+                ("queue_files_recovered_empty", q.files_recovered_empty),
+                ("queue_files_removed_empty", q.files_removed_empty),
+                (
+                    "queue_recording_stopped_write_error",
+                    q.recording_stopped_write_error,
+                ),
+                (
+                    "queue_messages_dropped_write_error",
+                    q.messages_dropped_write_error,
+                ),
                 ("queue_write_errors", q.write_errors),
                 ("queue_messages_dropped_low_disk", q.messages_dropped_low_disk),
             ] {

@@ -93,6 +93,10 @@ impl Recorder {
                     "frame queue: nothing readable in an unfinished file; set aside as {}",
                     path.display()
                 ),
+                Recovery::Removed { path } => tracing::info!(
+                    "frame queue: removed an unfinished file with nothing complete in it: {}",
+                    path.display()
+                ),
             }
         }
         let shared = Arc::new(Mutex::new(Shared {
