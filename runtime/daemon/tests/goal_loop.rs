@@ -85,13 +85,13 @@ fn at(p: Point2, yaw_rad: f64) -> Isometry3<f64> {
     Isometry3::new(Vector3::new(p.x_m, p.y_m, 0.0), Vector3::z() * yaw_rad)
 }
 
-/// A loop that has seen the robot at `start` and planned to the nearest frontier.
-fn with_frontier_goal(world: &World, config: &DaemonConfig, start: Point2) -> (Navigator, ChosenGoal) {
+/// A loop that has seen the robot at `start` and planned to a goal of `kind`.
+fn with_goal(kind: PolicyKind, world: &World, config: &DaemonConfig, start: Point2) -> (Navigator, ChosenGoal) {
     let view = world.view();
     let mut nav = Navigator::new(config, &view);
     nav.count_steps(&view, &at(start, 0.0));
     let map = SemanticMap::new(MapConfig::default()).unwrap();
-    let mut source = GoalSource::open(PolicyKind::Frontier, config, 128).unwrap();
+    let mut source = GoalSource::open(kind, config, 128).unwrap();
     let chosen = nav
         .replan(&view, |grid, planner, start, reached| {
             Ok(source.choose(&map, grid, planner, start, reached)?.0)
@@ -113,7 +113,7 @@ fn the_loop_asks_first_then_after_replan_steps() {
         "no pose, no plan"
     );
     let start = world.clear_spot();
-    let (mut nav, chosen) = with_frontier_goal(&world, &config, start);
+    let (mut nav, chosen) = with_goal(PolicyKind::Frontier, &world, &config, start);
     assert!(!chosen.path.is_empty() && chosen.length_m > 0.0);
     assert!(!nav.wants_replan(&view), "a fresh goal is kept");
     // Turning in place 10° is one step; the goal is asked again after replan_steps of them.
@@ -140,7 +140,8 @@ fn a_goal_reached_asks_again_and_is_counted() {
         replan_steps: 100_000,
         ..DaemonConfig::default()
     };
-    let (mut nav, chosen) = with_frontier_goal(&world, &config, world.clear_spot());
+    // A random goal lies at least `[daemon.random] min_distance_m` away (a frontier may be underfoot).
+    let (mut nav, chosen) = with_goal(PolicyKind::Random, &world, &config, world.clear_spot());
     assert!(chosen.length_m >= config.goal_reached_m, "{chosen:?}");
     let near = Point2::new(chosen.goal.x_m + 0.5 * config.goal_reached_m, chosen.goal.y_m);
     nav.count_steps(&view, &at(near, 0.0));
@@ -152,7 +153,7 @@ fn a_goal_reached_asks_again_and_is_counted() {
 fn a_path_through_a_cell_now_occupied_asks_again() {
     let mut world = World::home(3);
     let config = DaemonConfig::default();
-    let (mut nav, chosen) = with_frontier_goal(&world, &config, world.clear_spot());
+    let (mut nav, chosen) = with_goal(PolicyKind::Random, &world, &config, world.clear_spot());
     assert!(!nav.wants_replan(&world.view()));
     let (a, b) = (chosen.path[0], chosen.path[1]);
     world.occupy(Point2::new((a.x_m + b.x_m) / 2.0, (a.y_m + b.y_m) / 2.0));
