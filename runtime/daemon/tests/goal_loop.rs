@@ -86,7 +86,12 @@ fn at(p: Point2, yaw_rad: f64) -> Isometry3<f64> {
 }
 
 /// A loop that has seen the robot at `start` and planned to a goal of `kind`.
-fn with_goal(kind: PolicyKind, world: &World, config: &DaemonConfig, start: Point2) -> (Navigator, ChosenGoal) {
+fn with_goal(
+    kind: PolicyKind,
+    world: &World,
+    config: &DaemonConfig,
+    start: Point2,
+) -> (Navigator, ChosenGoal) {
     let view = world.view();
     let mut nav = Navigator::new(config, &view);
     nav.count_steps(&view, &at(start, 0.0));
