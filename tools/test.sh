@@ -4,10 +4,12 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
+# Each step prints the minutes since the start, so a slow CI log says where its time went.
+step() { printf '\n=== [%d min] %s\n' "$((SECONDS / 60))" "$*"; }
+
+step "bootstrap"
 "$root/tools/bootstrap.sh"
 export PATH="$root/.venv/bin:$PATH"
-
-step() { printf '\n=== %s\n' "$*"; }
 
 step "cargo fmt --check"
 cargo fmt --all --check
@@ -21,5 +23,6 @@ step "cargo test"
 cargo test --workspace --all-targets
 if [ -n "$(find tests models -name 'test_*.py' -print -quit 2>/dev/null)" ]; then
     step "pytest"
-    python -m pytest -q tests models
+    python -m pytest -q --durations=12 tests models
 fi
+step "done"

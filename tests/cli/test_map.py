@@ -47,10 +47,16 @@ def test_map_from_a_recorded_sim_log(lookaround_bin, tmp_path):
     for name in ["disagreement", "explored"]:
         grid = np.load(snap / f"{name}.npy")
         assert grid.shape == (128, 128) and grid.dtype == np.float32
-        assert 0.0 <= grid.min() and grid.max() <= 1.0
+        assert np.isfinite(grid).all() and grid.min() >= 0.0
         assert (snap / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     explored = np.load(snap / "explored.npy")
+    # explored is a fraction of a cell; disagreement is H as the map keeps it, the per-cell sum of s(u),
+    # unclipped (a cell holding several disagreeing voxels sums past 1), and lies only where something was seen.
+    assert explored.max() <= 1.0
     assert (explored > 0).mean() > 0.01, "the robot explored something"
+    disagreement = np.load(snap / "disagreement.npy")
+    assert disagreement.max() > 0.0, "80 random steps in a home see something the detector is unsure of"
+    assert (explored[disagreement > 0] > 0).all(), "disagreement only where the robot looked"
 
     objects = json.loads((snap / "objects.json").read_text())
     assert isinstance(objects, list)
