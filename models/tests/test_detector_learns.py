@@ -85,9 +85,9 @@ def test_detector_learns_at_tiny_scale(tmp_path):
     progress = list(csv.DictReader(open(run / "progress.csv")))
     first, last = float(progress[0]["loss"]), float(progress[-1]["loss"])
     assert last < 0.7 * first, f"loss {first:.3f} at step {progress[0]['step']} -> {last:.3f} at 120"
-    # And it carries to frames it was not shown. The margin is small on purpose: 120 steps leave the network far
-    # from converged, and the frames differ from run to run (the trajectory follows goals sent over the network)
-    # as do the floats (another CPU). Measured (2026-12-17, seed 0): box AP50 0.003 -> 0.180, mask AP50
-    # 0.000 -> 0.154 on one machine; 0.000 -> 0.052 and 0.000 -> 0.094 on CI's.
+    # And it carries to frames it was not shown. The margin is small on purpose: 120 steps leave the network
+    # far from converged, and the frames differ from run to run (the trajectory follows goals sent over the
+    # network) as do the floats (another CPU). Measured (2026-12-17, seed 0): box AP50 0.003 -> 0.180,
+    # mask AP50 0.000 -> 0.154 on one machine; 0.000 -> 0.052 and 0.000 -> 0.094 on CI's.
     assert box > before["box"]["ap50"] + 0.03
     assert mask > before["mask"]["ap50"] + 0.03

@@ -51,7 +51,7 @@ def test_map_from_a_recorded_sim_log(lookaround_bin, tmp_path):
         assert (snap / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     explored = np.load(snap / "explored.npy")
     # explored is a fraction of a cell; disagreement is H as the map keeps it, the per-cell sum of s(u),
-    # unclipped (a cell holding several disagreeing voxels sums past 1), and lies only where something was seen.
+    # unclipped (a cell holding several disagreeing voxels sums past 1), and only where something was seen.
     assert explored.max() <= 1.0
     assert (explored > 0).mean() > 0.01, "the robot explored something"
     disagreement = np.load(snap / "disagreement.npy")

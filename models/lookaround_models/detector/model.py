@@ -16,8 +16,8 @@ training). Against torchvision's ``maskrcnn_mobilenet``-style defaults:
   (its most likely non-background class) with its softmax over all classes, its box-head feature (for the
   triplet loss of the fine-tune), its box (regressed for that class) and its mask.
 
-Score vectors leave this module in the map's order, background last (:func:`to_map_order`, the one place
-where torchvision's "background 0, class c at c + 1" is converted).
+Score vectors leave this module in the map's order, background last (:func:`to_map_order` and
+:func:`from_map_order`, the one place where torchvision's "background 0, class c at c + 1" is converted).
 """
 
 from dataclasses import asdict, dataclass, field
@@ -212,6 +212,11 @@ def build_detector(config: DetectorConfig | None = None) -> MaskRCNN:
 def to_map_order(class_probs: torch.Tensor) -> torch.Tensor:
     """Torchvision's score order (background, class 0..5) to the map's (classes 0..5, background)."""
     return torch.cat([class_probs[..., 1:], class_probs[..., :1]], dim=-1)
+
+
+def from_map_order(class_scores: torch.Tensor) -> torch.Tensor:
+    """The map's score order (class 0..5, background) to torchvision's (background, class 0..5)."""
+    return torch.cat([class_scores[..., -1:], class_scores[..., :-1]], dim=-1)
 
 
 def to_torchvision_labels(class_ids: torch.Tensor) -> torch.Tensor:

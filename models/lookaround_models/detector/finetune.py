@@ -1,0 +1,435 @@
+"""Fine-tunes a deployed detector on pseudo-labels: Disagreement Reconciliation and its two baselines.
+
+    lookaround-finetune --weights models/detector/offtheshelf.pt --labels out/reconciled --out-dir out/ft
+    lookaround-finetune --method seal --weights ... --labels out/reconciled --out-dir out/ft-seal
+    lookaround-finetune --method self-training --weights ... --labels out/reconciled --out-dir out/ft-st
+
+``--labels`` is a COCO dataset directory as ``lookaround reconcile`` writes it (per annotation the object id
+``u`` and the aggregated softmax λ̄_u, per image its session); a simulator dataset (``detector.dataset``)
+also reads, its instance ids standing for ``u`` and one-hot classes for λ̄ (a fine-tune on ground truth).
+The methods, Table 1's perception column, share everything but their labels and losses:
+
+- ``ours``: ``L_head + L_rpn + w_im·L_im + alpha·L_distil`` on the reconciled labels (Sec. 3.2);
+- ``seal``: ``L_head + L_rpn`` on the reconciled labels' hard class, box and mask (no L_im, no L_distil);
+- ``self-training``: ``L_head + L_rpn`` on the detector's own detections of the same images with a score of at
+  least ``--self-training-threshold``, made once at the start by the weights being fine-tuned.
+
+``L_head`` and ``L_rpn`` are torchvision's Mask R-CNN losses; ``L_im`` and ``L_distil`` are in ``losses.py``.
+Each batch holds frames of one session (object ids are a session's map's), so every triplet compares views
+within a home. The triplet loss reads the box head's feature of every foreground RoI through a linear
+projector trained alongside and dropped after (the paper's ``f_fp``); its output is L2-normalised by default,
+since an unnormalised linear map satisfies any margin by growing its weights (``--normalize-triplet false``
+for the paper's literal form).
+
+Optimiser: the supplement's (SGD, lr 1e-4, momentum 0.9, weight decay 1e-5, batch 16, 10 epochs). On two CPU
+cores the backbone (MobileNetV3 + FPN) is frozen by default: the paper fine-tunes "the object detector's
+head" and the RPN; a frozen backbone also skips its backward pass (``--train-backbone`` trains it too).
+
+Everything goes under ``--out-dir``: ``args.json``, ``progress.csv`` (per step: every loss term, images/s),
+``labels.json`` for self-training (the labels it made), ``checkpoint.pt`` (every ``--checkpoint-every-s``, on
+SIGTERM/SIGINT and at the end; a new start with the same directory resumes) and, once every step is done,
+``finetuned.pt`` (``model.load_weights`` format; its meta names the base weights, the method and the labels).
+``--max-wall-s`` stops cleanly without writing ``finetuned.pt``: a fine-tune cut short is not a candidate.
+"""
+
+import csv
+import json
+import signal
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from faster_coco_eval.core import mask as mask_util
+from torch import nn
+from torchvision.models.detection.roi_heads import fastrcnn_loss, maskrcnn_loss
+
+from lookaround_models.cli import dataclass_parser
+from lookaround_models.detector.classes import NUM_SCORES, categories
+from lookaround_models.detector.data import DetectionDataset, hflip, load_coco
+from lookaround_models.detector.losses import batch_hard_triplet, soft_cross_entropy
+from lookaround_models.detector.model import detect, from_map_order, load_weights, save_weights
+
+METHODS = ("ours", "seal", "self-training")
+LOSS_TERMS = (
+    "loss_objectness",
+    "loss_rpn_box_reg",
+    "loss_classifier",
+    "loss_box_reg",
+    "loss_mask",
+    "loss_im",
+    "loss_distil",
+)
+
+
+@dataclass
+class Args:
+    """Arguments of one fine-tune (every field is a ``--flag``)."""
+
+    weights: str = "models/detector/offtheshelf.pt"
+    """The detector to start from (the deployed one)."""
+    labels: str = "out/reconciled"
+    """Pseudo-label dataset directory (``lookaround reconcile``'s output)."""
+    out_dir: str = "out/finetune"
+    """Where the run's files go; a run started again with the same directory resumes."""
+    method: str = "ours"
+    """ours, seal or self-training."""
+    alpha: float = 0.7
+    """Weight of L_distil (ours only)."""
+    triplet_weight: float = 1.0
+    """Weight of L_im (ours only; 0 = the ablation without it)."""
+    margin: float = 0.3
+    """Triplet margin."""
+    projector_dim: int = 128
+    """Output width of the triplet's linear projector."""
+    normalize_triplet: bool = True
+    """L2-normalise the projector's output before distances."""
+    self_training_threshold: float = 0.5
+    """Self-training keeps its own detections with at least this score as labels."""
+    epochs: float = 10.0
+    """Passes over the labelled images."""
+    batch_size: int = 16
+    """Images per step, all from one session."""
+    lr: float = 1e-4
+    momentum: float = 0.9
+    weight_decay: float = 1e-5
+    grad_clip: float = 10.0
+    train_backbone: bool = False
+    """Also train the backbone and FPN (frozen by default)."""
+    flip: bool = True
+    """Mirror each image left to right with probability 0.5."""
+    seed: int = 0
+    """Seed of the batch order, the flips and the projector."""
+    threads: int = 1
+    """torch threads."""
+    checkpoint_every_s: float = 300.0
+    max_wall_s: float = 0.0
+    """Stop cleanly after this much wall time in this process (0 = no limit); no finetuned.pt then."""
+
+
+class PseudoLabels(DetectionDataset):
+    """A pseudo-label dataset: targets also carry ``object_keys`` (a dataset-wide index of (session, u); -1
+    where unknown) and ``soft`` (λ̄ in torchvision's order, [N, 7]); images know their ``session``."""
+
+    def __init__(self, root: Path):
+        super().__init__(root)
+        self.session_of: dict[int, str] = {}
+        for image_id, im in self.images.items():
+            self.session_of[image_id] = str(im.get("session", im.get("seed", "")))
+        keys: dict[tuple[str, int], int] = {}
+        for image_id, anns in self.anns.items():
+            for a in anns:
+                u = a.get("object_id", a.get("instance_id", -1))
+                if u is not None and u >= 0:
+                    keys.setdefault((self.session_of[image_id], int(u)), len(keys))
+        self.keys = keys
+
+    def __getitem__(self, index: int):
+        image, target = super().__getitem__(index)
+        image_id = self.ids[index]
+        anns = self.anns[image_id]
+        session = self.session_of[image_id]
+        object_keys, soft = [], []
+        for a in anns:
+            u = a.get("object_id", a.get("instance_id", -1))
+            object_keys.append(self.keys.get((session, int(u)), -1) if u is not None else -1)
+            scores = a.get("mean_class_scores")
+            if scores is None:
+                scores = [0.0] * NUM_SCORES
+                scores[a["category_id"]] = 1.0
+            if len(scores) != NUM_SCORES:
+                raise ValueError(
+                    f"{self.root}: annotation {a['id']} has {len(scores)} mean_class_scores, "
+                    f"expected {NUM_SCORES} (the classes, then background)"
+                )
+            soft.append(scores)
+        target["object_keys"] = torch.tensor(object_keys, dtype=torch.int64)
+        target["soft"] = from_map_order(torch.tensor(soft, dtype=torch.float32).reshape(-1, NUM_SCORES))
+        return image, target
+
+
+def session_batches(dataset: PseudoLabels, batch_size: int, seed: int, epoch: int) -> list[list[int]]:
+    """One epoch's batches (dataset indices): each session's frames shuffled and cut into batches of at most
+    ``batch_size``, the batches of all sessions then shuffled together. A function of (seed, epoch)."""
+    g = torch.Generator().manual_seed(seed * 100_003 + epoch)
+    by_session: dict[str, list[int]] = {}
+    for index, image_id in enumerate(dataset.ids):
+        by_session.setdefault(dataset.session_of[image_id], []).append(index)
+    batches = []
+    for session in sorted(by_session):
+        idx = by_session[session]
+        order = [idx[int(i)] for i in torch.randperm(len(idx), generator=g)]
+        batches += [order[i : i + batch_size] for i in range(0, len(order), batch_size)]
+    return [batches[int(i)] for i in torch.randperm(len(batches), generator=g)]
+
+
+def detection_losses(model, projector: nn.Module | None, images, targets, args: Args) -> dict:
+    """Mask R-CNN's training losses on ``targets``, plus ``loss_im`` (when ``projector``) and
+    ``loss_distil`` on the foreground RoIs, each matched to its pseudo-label as torchvision matches them."""
+    images_t, targets_t = model.transform(images, targets)
+    features = model.backbone(images_t.tensors)
+    proposals, rpn_losses = model.rpn(images_t, features, targets_t)
+    heads = model.roi_heads
+    proposals, matched, labels, regression_targets = heads.select_training_samples(proposals, targets_t)
+    sizes = images_t.image_sizes
+    box_features = heads.box_head(heads.box_roi_pool(features, proposals, sizes))
+    class_logits, box_regression = heads.box_predictor(box_features)
+    loss_classifier, loss_box_reg = fastrcnn_loss(class_logits, box_regression, labels, regression_targets)
+
+    positive = [torch.where(lab > 0)[0] for lab in labels]
+    mask_proposals = [p[i] for p, i in zip(proposals, positive, strict=True)]
+    positive_matched = [m[i] for m, i in zip(matched, positive, strict=True)]
+    mask_logits = heads.mask_predictor(heads.mask_head(heads.mask_roi_pool(features, mask_proposals, sizes)))
+    loss_mask = maskrcnn_loss(
+        mask_logits,
+        mask_proposals,
+        [t["masks"] for t in targets_t],
+        [t["labels"] for t in targets_t],
+        positive_matched,
+    )
+
+    # The foreground RoIs of the whole batch, flattened like class_logits (image after image).
+    offsets = np.cumsum([0] + [len(lab) for lab in labels])[:-1]
+    flat = torch.cat([i + int(o) for i, o in zip(positive, offsets, strict=True)])
+    keys = torch.cat([t["object_keys"][m] for t, m in zip(targets_t, positive_matched, strict=True)])
+    soft = torch.cat([t["soft"][m] for t, m in zip(targets_t, positive_matched, strict=True)])
+    frames = torch.cat([torch.full((len(m),), j) for j, m in enumerate(positive_matched)])
+    losses = {
+        **rpn_losses,
+        "loss_classifier": loss_classifier,
+        "loss_box_reg": loss_box_reg,
+        "loss_mask": loss_mask,
+    }
+    if projector is not None:
+        z = projector(box_features[flat])
+        if args.normalize_triplet:
+            z = F.normalize(z, dim=-1)
+        losses["loss_im"], _ = batch_hard_triplet(z, keys, frames, args.margin)
+    losses["loss_distil"] = soft_cross_entropy(class_logits[flat], soft)
+    return losses
+
+
+def weighted_total(losses: dict, args: Args) -> torch.Tensor:
+    """The loss the step minimises: ``L_head + L_rpn`` (+ ``w_im·L_im + alpha·L_distil`` for ``ours``)."""
+    total = sum(v for k, v in losses.items() if k not in ("loss_im", "loss_distil"))
+    if args.method == "ours":
+        total = total + args.alpha * losses["loss_distil"]
+        if "loss_im" in losses:
+            total = total + args.triplet_weight * losses["loss_im"]
+    return total
+
+
+def self_training_labels(model, root: Path, out: Path, threshold: float) -> Path:
+    """A copy of the dataset at ``root`` whose annotations are ``model``'s own detections with a score of at
+    least ``threshold`` (no object ids; λ̄ = the detection's own scores), written to ``out/labels.json`` with
+    the images linked; returns the directory."""
+    coco = load_coco(root)
+    images = DetectionDataset(root)
+    anns = []
+    for image_id in images.ids:
+        rgb = torch.from_numpy(images.image(image_id).copy())
+        for d in detect(model, rgb, score_threshold=threshold):
+            m = d.mask.numpy().astype(np.uint8)
+            if not m.any():
+                continue
+            ys, xs = np.nonzero(m)
+            rle = mask_util.encode(np.asfortranarray(m))
+            rle["counts"] = rle["counts"].decode("ascii")
+            x0, y0 = int(xs.min()), int(ys.min())
+            anns.append(
+                {
+                    "id": len(anns) + 1,
+                    "image_id": image_id,
+                    "category_id": d.class_id,
+                    "bbox": [x0, y0, int(xs.max()) + 1 - x0, int(ys.max()) + 1 - y0],
+                    "area": int(m.sum()),
+                    "segmentation": rle,
+                    "iscrowd": 0,
+                    "object_id": -1,
+                    "mean_class_scores": d.class_scores,
+                }
+            )
+    labels_dir = out / "self-training-labels"
+    labels_dir.mkdir(parents=True, exist_ok=True)
+    link = labels_dir / "images"
+    if not link.exists():
+        link.symlink_to((Path(root) / "images").resolve())
+    doc = {**coco, "annotations": anns, "categories": categories()}
+    (labels_dir / "annotations.json").write_text(json.dumps(doc))
+    return labels_dir
+
+
+def _append_csv(path: Path, row: dict) -> None:
+    new = not path.exists()
+    with open(path, "a", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(row))
+        if new:
+            w.writeheader()
+        w.writerow(row)
+
+
+def finetune(args: Args) -> Path | None:
+    """Runs the fine-tune; returns ``finetuned.pt``, or None when it stopped early (budget, signal)."""
+    if args.method not in METHODS:
+        raise SystemExit(f"--method {args.method!r}: expected one of {', '.join(METHODS)}")
+    out = Path(args.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    model, config, base_meta = load_weights(Path(args.weights))
+    labels_root = Path(args.labels)
+    if args.method == "self-training":
+        labels_root = out / "self-training-labels"
+        if not (labels_root / "annotations.json").exists():
+            labels_root = self_training_labels(model, Path(args.labels), out, args.self_training_threshold)
+    dataset = PseudoLabels(labels_root)
+    if not len(dataset):
+        raise SystemExit(f"{labels_root}: no images to fine-tune on")
+    projector = (
+        nn.Linear(config.box_head_dim, args.projector_dim)
+        if args.method == "ours" and args.triplet_weight > 0
+        else None
+    )
+    for name, p in model.named_parameters():
+        p.requires_grad = args.train_backbone or not name.startswith("backbone.")
+    params = [p for p in model.parameters() if p.requires_grad]
+    if projector is not None:
+        params += list(projector.parameters())
+    opt = torch.optim.SGD(params, lr=args.lr, momentum=args.momentum, weight_decay=args.weight_decay)
+
+    steps_per_epoch = len(session_batches(dataset, args.batch_size, args.seed, 0))
+    total_steps = max(1, round(args.epochs * steps_per_epoch))
+    step = 0
+    ckpt_path = out / "checkpoint.pt"
+    if ckpt_path.exists():
+        ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        for f in ("weights", "labels", "method", "seed", "batch_size"):
+            if ckpt["args"][f] != getattr(args, f):
+                raise SystemExit(
+                    f"{ckpt_path}: --{f.replace('_', '-')} was {ckpt['args'][f]!r}, now {getattr(args, f)!r}"
+                )
+        model.load_state_dict(ckpt["model"])
+        if projector is not None:
+            projector.load_state_dict(ckpt["projector"])
+        opt.load_state_dict(ckpt["optimizer"])
+        step = ckpt["step"]
+        print(f"resuming {out} at step {step}", flush=True)
+    else:
+        (out / "args.json").write_text(json.dumps(asdict(args), indent=1))
+    print(
+        f"finetune {args.method}: {len(dataset)} images, {len(dataset.keys)} objects from {labels_root}; "
+        f"{total_steps} steps of <= {args.batch_size} ({args.epochs:g} epochs); "
+        f"{'backbone trained' if args.train_backbone else 'backbone frozen'}",
+        flush=True,
+    )
+
+    def save_checkpoint() -> None:
+        tmp = ckpt_path.with_suffix(".tmp")
+        blob = {
+            "model": model.state_dict(),
+            "optimizer": opt.state_dict(),
+            "step": step,
+            "args": asdict(args),
+        }
+        if projector is not None:
+            blob["projector"] = projector.state_dict()
+        torch.save(blob, tmp)
+        tmp.replace(ckpt_path)
+
+    stop = {"signal": None}
+
+    def on_signal(signum, _frame):
+        stop["signal"] = signum
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    model.train()
+    if not args.train_backbone:
+        model.backbone.eval()  # frozen: its norm layers too
+    started = last_ckpt = time.monotonic()
+    cut_short = None
+    while step < total_steps:
+        if stop["signal"] is not None:
+            cut_short = f"signal {stop['signal']}"
+            break
+        if args.max_wall_s and time.monotonic() - started > args.max_wall_s:
+            cut_short = f"--max-wall-s {args.max_wall_s:g}"
+            break
+        epoch, k = divmod(step, steps_per_epoch)
+        batch_idx = session_batches(dataset, args.batch_size, args.seed, epoch)[k]
+        t0 = time.monotonic()
+        images, targets = [], []
+        for j, index in enumerate(batch_idx):
+            image, target = dataset[index]
+            draw = torch.rand(
+                (), generator=torch.Generator().manual_seed(args.seed * 1_000_003 + step * 97 + j)
+            )
+            if args.flip and draw < 0.5:
+                image, target = hflip(image, target)
+            images.append(image)
+            targets.append({k2: v for k2, v in target.items() if k2 != "image_id"})
+        losses = detection_losses(model, projector, images, targets, args)
+        loss = weighted_total(losses, args)
+        opt.zero_grad(set_to_none=True)
+        if torch.isfinite(loss):
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(params, args.grad_clip)
+            opt.step()
+        else:
+            print(f"step {step}: loss {loss.item()} not finite, step skipped", file=sys.stderr, flush=True)
+        step += 1
+        row = {
+            "step": step,
+            "epoch": round(step / steps_per_epoch, 3),
+            "images": len(images),
+            "images_per_s": round(len(images) / max(time.monotonic() - t0, 1e-9), 3),
+            "loss": round(loss.item(), 5),
+            **{k2: round(losses[k2].item(), 5) for k2 in LOSS_TERMS if k2 in losses},
+        }
+        _append_csv(out / "progress.csv", row)
+        print(
+            f"step {step}/{total_steps} {row['images_per_s']:.2f} img/s loss {row['loss']:.3f} ("
+            + " ".join(f"{k2[5:]} {row[k2]:.3f}" for k2 in LOSS_TERMS if k2 in row)
+            + ")",
+            flush=True,
+        )
+        if time.monotonic() - last_ckpt > args.checkpoint_every_s:
+            save_checkpoint()
+            last_ckpt = time.monotonic()
+    save_checkpoint()
+    if cut_short:
+        print(f"stopped at step {step}/{total_steps} ({cut_short}); checkpoint {ckpt_path}", flush=True)
+        return None
+    path = out / "finetuned.pt"
+    model.eval()
+    save_weights(
+        path,
+        model,
+        config,
+        {
+            "base_weights": str(args.weights),
+            "base_meta": base_meta,
+            "method": args.method,
+            "labels": str(labels_root),
+            "alpha": args.alpha if args.method == "ours" else 0.0,
+            "triplet_weight": args.triplet_weight if args.method == "ours" else 0.0,
+            "steps": step,
+            "epochs": args.epochs,
+            "seed": args.seed,
+        },
+    )
+    print(f"done: {step} steps in {time.monotonic() - started:.0f} s; {path}", flush=True)
+    return path
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = Args(**vars(dataclass_parser(Args, __doc__).parse_args(argv)))
+    if finetune(args) is None:
+        sys.exit(3)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,160 @@
+"""``lookaround-finetune`` on a small hand-drawn pseudo-label dataset: each method runs, trains what it
+should, keeps the backbone frozen, resumes, and writes weights the detector loads.
+
+The images are drawn here (two sessions of four frames, two coloured boxes moving across a grey room), in the
+exact format ``lookaround reconcile`` writes; the network is a seeded untrained one: this is a test of the
+training code, not of what it learns (``test_detector_learns.py`` is that).
+"""
+
+import csv
+import json
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from faster_coco_eval.core import mask as mask_util
+from lookaround_models.detector import finetune
+from lookaround_models.detector.classes import categories
+from lookaround_models.detector.model import DetectorConfig, build_detector, load_weights, save_weights
+from PIL import Image
+
+W, H = 160, 120
+
+
+def draw_dataset(root):
+    (root / "images").mkdir(parents=True)
+    images, anns = [], []
+    for s, session in enumerate(["home_a", "home_b"]):
+        (root / "images" / session).mkdir()
+        for seq in range(4):
+            rgb = np.full((H, W, 3), 120, np.uint8)
+            image_id = 100 * s + seq
+            for u, (cls, colour, x0, y0) in enumerate(
+                [(0, (200, 40, 40), 10, 30), (5, (40, 40, 200), 90, 50)]
+            ):
+                x, y = x0 + 6 * seq, y0 + 2 * seq
+                m = np.zeros((H, W), np.uint8)
+                m[y : y + 40, x : x + 50] = 1
+                rgb[m.astype(bool)] = colour
+                rle = mask_util.encode(np.asfortranarray(m))
+                rle["counts"] = rle["counts"].decode("ascii")
+                soft = [0.0] * 7
+                soft[cls], soft[6] = 0.8, 0.2
+                anns.append(
+                    {
+                        "id": len(anns) + 1,
+                        "image_id": image_id,
+                        "category_id": cls,
+                        "bbox": [x, y, 50, 40],
+                        "area": int(m.sum()),
+                        "segmentation": rle,
+                        "iscrowd": 0,
+                        "object_id": 7 + u,
+                        "mean_class_scores": soft,
+                    }
+                )
+            name = f"{session}/{seq}.png"
+            Image.fromarray(rgb).save(root / "images" / name)
+            images.append(
+                {
+                    "id": image_id,
+                    "file_name": name,
+                    "width": W,
+                    "height": H,
+                    "session": session,
+                    "sequence": seq,
+                }
+            )
+    doc = {"images": images, "annotations": anns, "categories": categories()}
+    (root / "annotations.json").write_text(json.dumps(doc))
+    return root
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ft")
+    labels = draw_dataset(root / "labels")
+    torch.manual_seed(0)
+    config = DetectorConfig(backbone="mobilenet_v3_small", min_size=H, max_size=W)
+    weights = root / "base.pt"
+    save_weights(weights, build_detector(config), config, {"step": 0})
+    return root, labels, weights
+
+
+def args_for(root, labels, weights, method, **kw):
+    return finetune.Args(
+        weights=str(weights), labels=str(labels), out_dir=str(root / method), method=method,
+        epochs=2, batch_size=4, lr=1e-3, **kw,
+    )  # fmt: skip
+
+
+def test_ours_trains_heads_with_both_extra_losses_and_keeps_the_backbone(setup):
+    root, labels, weights = setup
+    dataset = finetune.PseudoLabels(labels)
+    # Object ids are per session: 2 sessions x 2 objects.
+    assert len(dataset.keys) == 4
+    batches = finetune.session_batches(dataset, 4, seed=0, epoch=0)
+    assert sorted(len(b) for b in batches) == [4, 4]
+    for b in batches:
+        assert len({dataset.session_of[dataset.ids[i]] for i in b}) == 1, "a batch mixes sessions"
+
+    path = finetune.finetune(args_for(root, labels, weights, "ours"))
+    rows = list(csv.DictReader(open(root / "ours" / "progress.csv")))
+    assert len(rows) == 4  # 2 epochs of 2 batches
+    assert all(float(r["loss_im"]) >= 0 and float(r["loss_distil"]) > 0 for r in rows)
+    # Every frame shows both objects, so the triplet loss has anchors; untrained features do not satisfy it.
+    assert float(rows[0]["loss_im"]) > 0
+    base, _, _ = load_weights(weights)
+    tuned, _, meta = load_weights(path)
+    assert meta["method"] == "ours" and meta["alpha"] == 0.7 and meta["steps"] == 4
+    b, t = base.state_dict(), tuned.state_dict()
+    assert all(torch.equal(b[k], t[k]) for k in b if k.startswith("backbone."))
+    head = "roi_heads.box_predictor.cls_score.weight"
+    assert not torch.equal(b[head], t[head])
+    assert not torch.equal(b["rpn.head.cls_logits.weight"], t["rpn.head.cls_logits.weight"])
+
+
+def test_seal_has_no_extra_losses_and_self_training_labels_itself(setup):
+    root, labels, weights = setup
+    assert finetune.finetune(args_for(root, labels, weights, "seal")) is not None
+    total = [float(r["loss"]) for r in csv.DictReader(open(root / "seal" / "progress.csv"))]
+    head = [
+        sum(float(r[k]) for k in finetune.LOSS_TERMS[:5])
+        for r in csv.DictReader(open(root / "seal" / "progress.csv"))
+    ]
+    assert total == pytest.approx(head, rel=1e-3), "seal minimises L_head + L_rpn only"
+
+    # An untrained network is never confident: with threshold 0 its own detections are its labels.
+    path = finetune.finetune(args_for(root, labels, weights, "self-training", self_training_threshold=0.0))
+    made = json.loads((root / "self-training" / "self-training-labels" / "annotations.json").read_text())
+    assert made["annotations"] and all(a["object_id"] == -1 for a in made["annotations"])
+    assert load_weights(path)[2]["method"] == "self-training"
+
+
+def test_a_signal_stops_cleanly_and_a_new_start_resumes(setup, tmp_path):
+    _, labels, weights = setup
+    out = tmp_path / "run"
+    cmd = [
+        sys.executable, "-m", "lookaround_models.detector.finetune", "--weights", str(weights),
+        "--labels", str(labels), "--out-dir", str(out), "--epochs", "20", "--batch-size", "4",
+    ]  # fmt: skip
+    child = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+    for line in child.stdout:
+        if line.startswith("step 2/"):
+            child.send_signal(signal.SIGTERM)
+            break
+    rest = child.stdout.read()
+    assert child.wait(120) == 3, rest  # stopped early: no candidate
+    assert "stopped at step" in rest and not (out / "finetuned.pt").exists()
+    done = int(torch.load(out / "checkpoint.pt", weights_only=False)["step"])
+    assert 2 <= done < 40
+    resumed = finetune.Args(
+        weights=str(weights), labels=str(labels), out_dir=str(out), epochs=20, batch_size=4, max_wall_s=1e-9
+    )
+    assert finetune.finetune(resumed) is None
+    assert int(torch.load(out / "checkpoint.pt", weights_only=False)["step"]) == done, "resumed, then stopped"
+    with pytest.raises(SystemExit, match="--method was 'ours', now 'seal'"):
+        finetune.finetune(finetune.Args(**{**resumed.__dict__, "method": "seal"}))
