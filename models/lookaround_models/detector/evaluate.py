@@ -93,6 +93,72 @@ def coco_metrics(coco_gt: dict, results: list[dict], image_ids: list[int]) -> di
     return metrics
 
 
+def _ap50(coco_gt: dict, results: list[dict], iou_type: str) -> float:
+    if not results:
+        return 0.0
+    gt = COCO(coco_gt)
+    ev = COCOeval_faster(
+        gt, gt.loadRes([dict(r) for r in results]), iouType=iou_type, print_function=lambda *_: None
+    )
+    ev.evaluate()
+    ev.accumulate()
+    ev.summarize()
+    return max(float(ev.stats[1]), 0.0)
+
+
+def paired_bootstrap(
+    coco_gt: dict,
+    results_a: list[dict],
+    results_b: list[dict],
+    image_ids: list[int],
+    resamples: int,
+    seed: int = 0,
+    iou_type: str = "bbox",
+) -> dict:
+    """AP50 of detections ``a`` and ``b`` on the same images, and the distribution of ``b - a`` over
+    ``resamples`` draws of the images with replacement (one draw scores both: the test is paired).
+
+    mAP does not split into per-image terms, so each draw is scored whole: a drawn image appears as many
+    times as it was drawn, each copy a new image id with its ground truth and both detectors' results."""
+    ids = list(image_ids)
+    if not ids:
+        raise ValueError("paired_bootstrap: no images")
+    images = {im["id"]: im for im in coco_gt["images"]}
+    by_image: dict[str, dict[int, list[dict]]] = {"gt": {}, "a": {}, "b": {}}
+    for key, rows in (("gt", coco_gt["annotations"]), ("a", results_a), ("b", results_b)):
+        for r in rows:
+            by_image[key].setdefault(r["image_id"], []).append(r)
+
+    def subset(draw) -> tuple[dict, list[dict], list[dict]]:
+        gt = {**coco_gt, "images": [], "annotations": []}
+        out: dict[str, list[dict]] = {"a": [], "b": []}
+        for k, i in enumerate(draw):
+            gt["images"].append({**images[i], "id": k})
+            for a in by_image["gt"].get(i, []):
+                gt["annotations"].append({**a, "id": len(gt["annotations"]) + 1, "image_id": k})
+            for key in ("a", "b"):
+                out[key] += [{**r, "image_id": k} for r in by_image[key].get(i, [])]
+        return gt, out["a"], out["b"]
+
+    gt, a, b = subset(ids)
+    ap_a, ap_b = _ap50(gt, a, iou_type), _ap50(gt, b, iou_type)
+    rng = np.random.default_rng(seed)
+    diffs = []
+    for _ in range(resamples):
+        gt, a, b = subset(rng.choice(ids, len(ids), replace=True).tolist())
+        diffs.append(_ap50(gt, b, iou_type) - _ap50(gt, a, iou_type))
+    d = np.array(diffs)
+    return {
+        "a": ap_a,
+        "b": ap_b,
+        "difference": ap_b - ap_a,
+        "resamples": resamples,
+        "p05": float(np.percentile(d, 5)) if resamples else None,
+        "p95": float(np.percentile(d, 95)) if resamples else None,
+        "share_not_better": float((d <= 0).mean()) if resamples else None,
+    }
+
+
 def evaluate_dataset(
     model, root: Path, max_images: int = 0, seed: int = 0
 ) -> tuple[dict, list[dict], list[int]]:
