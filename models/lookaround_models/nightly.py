@@ -10,7 +10,8 @@ One run, in order, each step recorded:
    skips what it cannot read; the rest of the queue still counts);
 2. the sessions not used by a deployed model yet with no unfinished file (a session still being recorded,
    or one a crash cut that the daemon has not recovered yet, is left for the next night), newest first up
-   to ``--max-sessions`` → ``lookaround reconcile`` → one pseudo-label dataset; fewer than ``--min-objects`` labelled objects and the run stops there;
+   to ``--max-sessions`` → ``lookaround reconcile`` → one pseudo-label dataset; with fewer than
+   ``--min-objects`` labelled objects the run stops there;
 3. ``lookaround-finetune`` (a child process) from the deployed weights, given the wall time left;
 4. the candidate and the deployed weights on the same validation set (``--val``, a COCO directory: in the
    simulator its ground truth; on a robot a labelled set of its own home);
