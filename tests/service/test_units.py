@@ -11,7 +11,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 UNITS = ROOT / "config" / "systemd"
-SERVICES = ["lookaround.service", "lookaround-nightly.service"]
+SERVICES = ["lookaround.service", "lookaround-detect.service", "lookaround-nightly.service"]
 ALL_UNITS = [*SERVICES, "lookaround-nightly.timer"]
 
 
@@ -25,10 +25,13 @@ def system_root(lookaround_bin, tmp_path_factory):
     (root / "etc/systemd/system").mkdir(parents=True)
     for unit in ALL_UNITS:
         shutil.copy(UNITS / unit, root / "etc/systemd/system" / unit)
+    venv_bin = ROOT / ".venv" / "bin"
     for source, target in [
         (lookaround_bin, "usr/local/bin/lookaround"),
+        (venv_bin / "lookaround-detect", "opt/lookaround/venv/bin/lookaround-detect"),
+        (venv_bin / "lookaround-nightly", "opt/lookaround/venv/bin/lookaround-nightly"),
         ("/bin/kill", "bin/kill"),
-        ("/bin/rm", "bin/rm"),
+        ("/bin/systemctl", "bin/systemctl"),
     ]:
         (root / target).parent.mkdir(parents=True, exist_ok=True)
         try:
@@ -50,7 +53,8 @@ def test_systemd_analyze_verify_accepts_the_units(system_root):
 
 
 @pytest.mark.parametrize(
-    ("service", "at_most"), [("lookaround.service", 2.0), ("lookaround-nightly.service", 1.0)]
+    ("service", "at_most"),
+    [("lookaround.service", 2.0), ("lookaround-detect.service", 2.0), ("lookaround-nightly.service", 1.0)],
 )
 def test_systemd_analyze_security_rates_the_sandbox(system_root, service, at_most):
     done = subprocess.run(
