@@ -93,3 +93,40 @@ def test_kill_9_mid_swap_leaves_a_loadable_deployed_model(tmp_path, weights):
         # The next run's clean-up removes what the killed one left half-written.
         for leftover in (d / "versions").glob(".*.tmp"):
             assert not (d / "current").resolve() == leftover.resolve()
+
+
+def _coco_with_boxes(n_images: int) -> dict:
+    images = [{"id": i, "width": 100, "height": 100, "file_name": f"{i}.png"} for i in range(n_images)]
+    anns = [
+        {
+            "id": i + 1,
+            "image_id": i,
+            "category_id": i % 2,
+            "bbox": [10, 10, 30, 30],
+            "area": 900,
+            "iscrowd": 0,
+        }
+        for i in range(n_images)
+    ]
+    cats = [{"id": 0, "name": "couch"}, {"id": 1, "name": "tv"}]
+    return {"images": images, "annotations": anns, "categories": cats}
+
+
+def test_paired_bootstrap_tells_a_better_detector_from_noise():
+    from lookaround_models.detector.evaluate import paired_bootstrap
+
+    coco = _coco_with_boxes(20)
+    hit = [
+        {"image_id": a["image_id"], "category_id": a["category_id"], "bbox": a["bbox"], "score": 0.9}
+        for a in coco["annotations"]
+    ]
+    # "a" finds half of the objects, "b" all of them.
+    half = [r for r in hit if r["image_id"] % 4 < 2]
+    better = paired_bootstrap(coco, half, hit, [im["id"] for im in coco["images"]], resamples=40, seed=0)
+    assert better["b"] == pytest.approx(1.0) and better["a"] < 0.7
+    assert better["p05"] > 0 and better["share_not_better"] == 0.0
+    ok, _ = nightly.gate({"bootstrap": better}, nightly.Args(margin=0.005, bootstrap=40))
+    assert ok
+    same = paired_bootstrap(coco, hit, hit, [im["id"] for im in coco["images"]], resamples=20, seed=0)
+    assert same["difference"] == 0.0 and same["p05"] == 0.0 and same["share_not_better"] == 1.0
+    assert not nightly.gate({"bootstrap": same}, nightly.Args(margin=0.005, bootstrap=20))[0]
