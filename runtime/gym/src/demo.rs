@@ -25,6 +25,7 @@ use serde_json::json;
 
 use crate::error::GymError;
 use crate::truth::{self, PseudoLabels};
+use crate::truth_files::TruthWriter;
 
 /// The demo's own multicast group and port (not LCM's default, so it never mixes with a robot's traffic),
 /// TTL 0 (never leaves the host) and a receive buffer for whole frames.
@@ -133,6 +134,8 @@ pub struct Demo {
     pub lost: u64,
     started: Instant,
     start_ns: i64,
+    /// Ground truth of every step, when asked for ([`Demo::write_truth`]).
+    truth: Option<TruthWriter>,
 }
 
 /// What [`Demo::finish`] leaves: the lines for people, and where the files went.
@@ -182,7 +185,15 @@ impl Demo {
             lost: 0,
             started: Instant::now(),
             start_ns: wall_ns(),
+            truth: None,
         })
+    }
+
+    /// Writes the simulator's ground truth of every following step into `dir`, as `lookaround sim
+    /// --truth-dir` does (`scene.json`, `truth.jsonl`, instance-id images).
+    pub fn write_truth(&mut self, dir: &Path) -> Result<(), GymError> {
+        self.truth = Some(TruthWriter::create(dir, &self.scene)?);
+        Ok(())
     }
 
     /// The lines that open the demo, for people.
@@ -221,6 +232,9 @@ impl Demo {
             self.start_ns,
         )
         .map_err(DaemonError::Port)?;
+        if let Some(truth) = &mut self.truth {
+            truth.write(&obs, step as i64, self.start_ns + obs.stamp_ns as i64)?;
+        }
         self.truth_path.push([obs.pose.x_m, obs.pose.y_m]);
         self.world_from_odom = obs.world_from_base * obs.odom_from_base.inverse();
         let daemon = &mut self.daemon;
@@ -265,6 +279,9 @@ impl Demo {
     /// and returns the summary for people.
     pub fn finish(mut self, steps: u64, out_dir: &Path) -> Result<DemoEnd, GymError> {
         let elapsed = self.started.elapsed().as_secs_f64();
+        if let Some(truth) = &mut self.truth {
+            truth.flush()?;
+        }
         let daemon = &mut self.daemon;
         daemon.turn(Duration::ZERO)?;
         let recording = daemon.inputs.finish_recording();

@@ -31,6 +31,8 @@ pub struct Config {
     /// The frame queue of `lookaround run` (keyframes for the nightly self-training); no `[queue]`
     /// section, no recording.
     pub queue: Option<lookaround_queue::QueueConfig>,
+    /// Pseudo-labels from the map (`lookaround reconcile`).
+    pub reconcile: lookaround_reconcile::ReconcileConfig,
 }
 
 /// `[lcm]`.
@@ -59,6 +61,11 @@ impl Config {
         if let Some(queue) = &config.queue {
             queue.validate().context("in [queue]")?;
         }
+        config
+            .reconcile
+            .validate()
+            .map_err(anyhow::Error::msg)
+            .context("in [reconcile]")?;
         Ok(config)
     }
 

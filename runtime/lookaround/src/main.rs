@@ -7,7 +7,7 @@ mod logging;
 
 use clap::{Parser, Subcommand};
 
-use commands::{demo, mapping, queue_files, replay, run, serve_gym, simulate, spying, types};
+use commands::{demo, mapping, queue_files, reconcile, replay, run, serve_gym, simulate, spying, types};
 
 /// The on-robot runtime of Look Around and Learn.
 #[derive(Debug, Parser)]
@@ -33,6 +33,8 @@ enum Command {
     Spy(spying::Args),
     /// The frame queue: list sessions, verify files, export a session as PNG and JSON lines.
     Queue(queue_files::Args),
+    /// Pseudo-labels of frame-queue sessions from their map snapshots, as a COCO dataset.
+    Reconcile(reconcile::Args),
     /// Publish a frame-queue session or an LCM log on live channels, paced as recorded.
     Replay(replay::Args),
     /// The simulator, map and goal loop stepped one policy decision at a time over stdin/stdout (training).
@@ -47,6 +49,7 @@ fn main() -> anyhow::Result<()> {
         Command::Types(args) => types::run(&args),
         Command::Spy(args) => spying::run(&args),
         Command::Queue(args) => queue_files::run(&args),
+        Command::Reconcile(args) => reconcile::run(&args),
         Command::Replay(args) => replay::run(&args),
         Command::Sim(args) => simulate::run(&args),
         Command::Map(args) => mapping::run(&args),

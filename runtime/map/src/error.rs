@@ -57,6 +57,16 @@ pub enum MapError {
     /// A mask box lies outside the frame or its data has the wrong size.
     #[error("detection {index}: mask {what}")]
     Mask { index: usize, what: String },
+    /// A reconciliation voxel index would exceed its budget.
+    #[error(
+        "the voxel index of {blocks} blocks needs {needed} bytes, more than its budget of {budget} bytes \
+         (a snapshot from a larger map than [map] budget_bytes?)"
+    )]
+    ReconcileBudget {
+        blocks: usize,
+        needed: usize,
+        budget: usize,
+    },
     /// Writing a snapshot failed.
     #[error("writing {path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },

@@ -3,7 +3,9 @@
 //! exploration policy of the paper.
 //!
 //! For: plain data in (a z16 depth image, pinhole intrinsics, `world_from_camera`, detections with score,
-//! class-score vector and mask), plain data out ([`TopDownMaps`], [`ObjectSummary`], [`Rewards`], [`Snapshot`]).
+//! class-score vector and mask), plain data out ([`TopDownMaps`], [`ObjectSummary`], [`Rewards`], [`Snapshot`]);
+//! and the projection of Disagreement Reconciliation ([`VoxelIndex`]: object voxels + a frame → which object
+//! each pixel shows, [`Projection`]).
 //! Not for: transport, LCM, threads, the policy or the planner; the daemon converts messages into [`Frame`].
 //!
 //! Memory: everything is allocated in [`SemanticMap::new`] within `budget_bytes` and never grows. One voxel costs
@@ -22,6 +24,7 @@ mod input;
 mod lift;
 mod map;
 mod objects;
+mod reconcile;
 mod snapshot;
 mod topdown;
 mod voxels;
@@ -37,6 +40,7 @@ pub use map::{
     SemanticMap, TopDownMaps, score_max, score_of,
 };
 pub use objects::{Scores, cosine_distance, entropy, euclidean_distance, object_bytes};
+pub use reconcile::{INDEX_BLOCK_BYTES, ObjectInView, Projection, VoxelIndex};
 pub use snapshot::{Snapshot, class_names, write_npy_f32, write_npy_u16};
 pub use topdown::{COLUMN_ENTRY_BYTES, COLUMN_FIXED_BYTES};
 pub use voxels::{BLOCK_BYTES, BLOCK_VOXELS, VOXEL_BYTES};

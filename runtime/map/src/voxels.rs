@@ -44,7 +44,7 @@ impl BlockKey {
 /// Open-addressing block index with linear probing and backward-shift deletion: a fixed table of at least twice
 /// the pool's blocks (load ≤ 1/2), allocated once, no tombstones, so it never re-hashes or grows.
 #[derive(Debug)]
-struct BlockIndex {
+pub(crate) struct BlockIndex {
     keys: Vec<BlockKey>,
     slots: Vec<u32>,
     mask: usize,
@@ -52,7 +52,7 @@ struct BlockIndex {
 }
 
 impl BlockIndex {
-    fn new(capacity: usize) -> Self {
+    pub(crate) fn new(capacity: usize) -> Self {
         let size = (2 * capacity).max(2).next_power_of_two();
         Self {
             keys: vec![BlockKey([0; 3]); size],
@@ -62,11 +62,11 @@ impl BlockIndex {
         }
     }
 
-    fn table_size(capacity: usize) -> usize {
+    pub(crate) fn table_size(capacity: usize) -> usize {
         (2 * capacity).max(2).next_power_of_two()
     }
 
-    fn reserved_bytes(&self) -> usize {
+    pub(crate) fn reserved_bytes(&self) -> usize {
         let Self {
             keys,
             slots,
@@ -77,7 +77,7 @@ impl BlockIndex {
     }
 
     #[inline]
-    fn get(&self, key: BlockKey) -> Option<u32> {
+    pub(crate) fn get(&self, key: BlockKey) -> Option<u32> {
         let mut i = key.hash() as usize & self.mask;
         loop {
             let s = self.slots[i];
@@ -92,7 +92,7 @@ impl BlockIndex {
     }
 
     /// Inserts a key known to be absent (the pool never holds more blocks than half the table).
-    fn insert(&mut self, key: BlockKey, slot: u32) {
+    pub(crate) fn insert(&mut self, key: BlockKey, slot: u32) {
         let mut i = key.hash() as usize & self.mask;
         while self.slots[i] != NONE {
             i = (i + 1) & self.mask;

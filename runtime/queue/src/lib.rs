@@ -38,7 +38,8 @@ pub use queue::{
     free_bytes,
 };
 pub use read::{
-    End, FileInfo, FileState, MessageView, Session, TopicCount, inspect, read_messages, sessions,
+    End, FileInfo, FileState, MessageView, Session, TopicCount, inspect, read_messages, session_of, sessions,
+    sessions_of_files,
 };
 pub use recover::{RECOVERY_ZSTD_LEVEL, Recovery, recover_part};
 pub use verify::{FileVerdict, Verdict, VerifyReport, verify, verify_file};

@@ -257,19 +257,44 @@ pub fn sessions(dir: &Path) -> Result<Vec<Session>, QueueError> {
     let mut by_name: BTreeMap<String, Vec<PathBuf>> = BTreeMap::new();
     for suffix in [COMPLETE, PART, CORRUPT] {
         for path in files::list(dir, suffix)? {
-            let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
-            // session-<start>-<seq><suffix>: the session is what comes before the last '-'.
-            let Some((session, _seq)) = name.strip_suffix(suffix).and_then(|s| s.rsplit_once('-')) else {
-                continue;
-            };
-            by_name.entry(session.to_string()).or_default().push(path);
+            if let Some(session) = session_of(&path) {
+                by_name.entry(session.to_string()).or_default().push(path);
+            }
         }
     }
-    Ok(by_name
+    Ok(group(by_name))
+}
+
+/// The session a queue file belongs to: `session-<start>-<seq>.mcap` (or `.mcap.part`, `.mcap.corrupt`)
+/// belongs to `session-<start>`, what comes before the last '-'. None for a name of another shape.
+pub fn session_of(path: &Path) -> Option<&str> {
+    let name = path.file_name()?.to_str()?;
+    [COMPLETE, PART, CORRUPT]
+        .iter()
+        .find_map(|suffix| name.strip_suffix(suffix))
+        .and_then(|s| s.rsplit_once('-'))
+        .map(|(session, _seq)| session)
+}
+
+/// `files` (queue files from anywhere) as sessions, oldest first; a file whose name is not a queue file's
+/// is a session of its own, named by its file name.
+pub fn sessions_of_files(files: &[PathBuf]) -> Vec<Session> {
+    let mut by_name: BTreeMap<String, Vec<PathBuf>> = BTreeMap::new();
+    for path in files {
+        let name = session_of(path)
+            .map(str::to_string)
+            .unwrap_or_else(|| path.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned()));
+        by_name.entry(name).or_default().push(path.clone());
+    }
+    group(by_name)
+}
+
+fn group(by_name: BTreeMap<String, Vec<PathBuf>>) -> Vec<Session> {
+    by_name
         .into_iter()
         .map(|(name, mut files)| {
             files.sort();
             Session { name, files }
         })
-        .collect())
+        .collect()
 }

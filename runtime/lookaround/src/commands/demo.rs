@@ -37,6 +37,10 @@ pub struct Args {
     /// Keep keyframes in the frame queue under OUT_DIR/queue (MCAP), as `lookaround run` does with `[queue]`.
     #[arg(long)]
     pub record: bool,
+    /// Write the simulator's ground truth of every step here (as `lookaround sim --truth-dir`): with
+    /// `--record`, what `lookaround reconcile --truth-dir` scores the pseudo-labels against.
+    #[arg(long)]
+    pub truth_dir: Option<PathBuf>,
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
@@ -64,6 +68,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         queue: config.queue,
     };
     let mut demo = Demo::new(sections, args.carrier, &args.out_dir)?;
+    if let Some(dir) = &args.truth_dir {
+        demo.write_truth(dir)?;
+    }
     for line in demo.header(args.steps) {
         println!("{line}");
     }

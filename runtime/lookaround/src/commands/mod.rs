@@ -4,6 +4,7 @@
 pub mod demo;
 pub mod mapping;
 pub mod queue_files;
+pub mod reconcile;
 pub mod replay;
 pub mod run;
 pub mod serve_gym;
