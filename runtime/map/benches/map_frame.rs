@@ -16,11 +16,11 @@ use std::process::Command;
 use std::time::Instant;
 
 use criterion::Criterion;
-use lookaround_map::{
-    DepthImage, Detection, Frame, FrameStats, MapConfig, MaskView, PinholeIntrinsics, SemanticMap,
-};
+use lookaround_map::{Detection, Frame, FrameStats, MapConfig, SemanticMap};
 use nalgebra::Isometry3;
-use scene::{Camera, DEPTH_SCALE, OwnedDetection, Scene, detect, look_at, render, write_npy};
+use scene::{
+    Camera, DEPTH_SCALE, OwnedDetection, Scene, as_detections, detect, look_at, map_frame, render, write_npy,
+};
 
 struct Rendered {
     depth: Vec<u16>,
@@ -38,40 +38,11 @@ fn trajectory(i: usize, n: usize) -> Isometry3<f64> {
 }
 
 fn frame<'a>(cam: &Camera, r: &'a Rendered, dets: &'a [Detection<'a>]) -> Frame<'a> {
-    Frame {
-        stamp_ns: 0,
-        depth: DepthImage {
-            width: cam.width,
-            height: cam.height,
-            depth: &r.depth,
-            metres_per_unit: DEPTH_SCALE,
-        },
-        intrinsics: PinholeIntrinsics {
-            fx: cam.fx,
-            fy: cam.fy,
-            cx: cam.cx,
-            cy: cam.cy,
-        },
-        world_from_camera: r.pose,
-        detections: dets,
-    }
+    map_frame(cam, &r.depth, r.pose, dets)
 }
 
 fn detections(r: &Rendered) -> Vec<Detection<'_>> {
-    r.dets
-        .iter()
-        .map(|d| Detection {
-            score: d.score,
-            class_scores: &d.class_scores,
-            mask: MaskView {
-                x0: d.x0,
-                y0: d.y0,
-                width: d.width,
-                height: d.height,
-                data: &d.mask,
-            },
-        })
-        .collect()
+    as_detections(&r.dets)
 }
 
 fn percentile(v: &mut [f64], p: f64) -> f64 {

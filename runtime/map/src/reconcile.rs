@@ -337,7 +337,8 @@ mod tests {
         for z in lo[2]..=hi[2] {
             for y in lo[1]..=hi[1] {
                 for x in lo[0]..=hi[0] {
-                    let face = x == lo[0] || x == hi[0] || y == lo[1] || y == hi[1] || z == lo[2] || z == hi[2];
+                    let face =
+                        x == lo[0] || x == hi[0] || y == lo[1] || y == hi[1] || z == lo[2] || z == hi[2];
                     if face {
                         v.push([x, y, z]);
                     }
@@ -433,9 +434,18 @@ mod tests {
         let lists: Vec<&[[i32; 3]]> = voxels.iter().map(Vec::as_slice).collect();
         let index = VoxelIndex::new(S, &lists, 1 << 20).unwrap();
         let mut out = Projection::default();
-        index.project(&frame(&depth), &MapConfig::default(), 0.1, &mut out).unwrap();
-        let wrong: Vec<usize> = (0..expected.len()).filter(|i| out.labels[*i] != expected[*i]).collect();
-        assert!(wrong.is_empty(), "{} pixels wrong, first {:?}", wrong.len(), &wrong[..wrong.len().min(5)]);
+        index
+            .project(&frame(&depth), &MapConfig::default(), 0.1, &mut out)
+            .unwrap();
+        let wrong: Vec<usize> = (0..expected.len())
+            .filter(|i| out.labels[*i] != expected[*i])
+            .collect();
+        assert!(
+            wrong.is_empty(),
+            "{} pixels wrong, first {:?}",
+            wrong.len(),
+            &wrong[..wrong.len().min(5)]
+        );
         // Both objects in view, the far one partly hidden; counts and boxes are those of the expected image.
         assert_eq!(out.objects.len(), 2);
         for o in &out.objects {
@@ -466,18 +476,27 @@ mod tests {
         for d in depth.iter_mut() {
             *d = (f64::from(*d) - 200.0).max(600.0) as u16;
         }
-        index.project(&frame(&depth), &MapConfig::default(), 0.1, &mut out).unwrap();
+        index
+            .project(&frame(&depth), &MapConfig::default(), 0.1, &mut out)
+            .unwrap();
         assert!(out.objects.is_empty(), "{:?}", out.objects);
         // A point 0.04 m in front of the near box's face, in the voxel before it (0.074 m from the nearest
         // voxel centre), is reached with 0.1 m, not with 0.05 m.
         let face_x = 2.0;
         let ray = pose.rotation * Vector3::new((40.0 - k.cx) / k.fx, 0.0, 1.0);
-        assert!((d_centre * ray.x - face_x).abs() < 1e-3, "the centre pixel sees the near face");
+        assert!(
+            (d_centre * ray.x - face_x).abs() < 1e-3,
+            "the centre pixel sees the near face"
+        );
         depth.fill(0);
         depth[centre] = ((face_x - 0.04) * 1000.0).round() as u16;
-        index.project(&frame(&depth), &MapConfig::default(), 0.1, &mut out).unwrap();
+        index
+            .project(&frame(&depth), &MapConfig::default(), 0.1, &mut out)
+            .unwrap();
         assert_eq!(out.labels[centre], 1);
-        index.project(&frame(&depth), &MapConfig::default(), 0.05, &mut out).unwrap();
+        index
+            .project(&frame(&depth), &MapConfig::default(), 0.05, &mut out)
+            .unwrap();
         assert_eq!(out.labels[centre], 0);
     }
 
@@ -499,7 +518,9 @@ mod tests {
         let index = VoxelIndex::new(S, &lists, 1 << 20).unwrap();
         let mut out = Projection::default();
         let short = &depth[..100];
-        let e = index.project(&frame(short), &MapConfig::default(), 0.1, &mut out).unwrap_err();
+        let e = index
+            .project(&frame(short), &MapConfig::default(), 0.1, &mut out)
+            .unwrap_err();
         assert!(e.to_string().contains("samples, expected 4800"), "{e}");
     }
 }

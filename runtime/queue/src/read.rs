@@ -281,9 +281,10 @@ pub fn session_of(path: &Path) -> Option<&str> {
 pub fn sessions_of_files(files: &[PathBuf]) -> Vec<Session> {
     let mut by_name: BTreeMap<String, Vec<PathBuf>> = BTreeMap::new();
     for path in files {
-        let name = session_of(path)
-            .map(str::to_string)
-            .unwrap_or_else(|| path.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned()));
+        let name = session_of(path).map(str::to_string).unwrap_or_else(|| {
+            path.file_name()
+                .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+        });
         by_name.entry(name).or_default().push(path.clone());
     }
     group(by_name)

@@ -42,8 +42,14 @@ pub fn column_major_runs(
         }
         visited += u64::from(height);
     }
+    if state {
+        runs.push(run as u32);
+        run = 0;
+    }
     run += total - visited;
-    runs.push(run as u32);
+    if run > 0 || runs.is_empty() {
+        runs.push(run as u32);
+    }
 }
 
 /// The COCO compressed RLE string of `counts` (pycocotools' `rleToString`: each count, minus the count two
@@ -115,7 +121,9 @@ impl DatasetWriter {
         fs::create_dir_all(out.join("images")).map_err(ReconcileError::write(out.join("images")))?;
         let open = |name: &str| -> Result<BufWriter<File>, ReconcileError> {
             let path = partial.join(name);
-            Ok(BufWriter::new(File::create(&path).map_err(ReconcileError::write(&path))?))
+            Ok(BufWriter::new(
+                File::create(&path).map_err(ReconcileError::write(&path))?,
+            ))
         };
         Ok(Self {
             out: out.to_path_buf(),
@@ -169,7 +177,8 @@ impl DatasetWriter {
     /// list), and removes the partial files.
     pub fn finish(mut self, head: &serde_json::Map<String, Value>) -> Result<(), ReconcileError> {
         for (w, name) in self.lines.iter_mut().zip(PARTIAL) {
-            w.flush().map_err(ReconcileError::write(self.out.join(".partial").join(name)))?;
+            w.flush()
+                .map_err(ReconcileError::write(self.out.join(".partial").join(name)))?;
         }
         let partial = self.out.join(".partial");
         let target = self.out.join("annotations.json");
@@ -256,6 +265,9 @@ mod tests {
         assert_eq!(runs, vec![12]);
         column_major_runs(2, 2, 0, 1, |_, _| true, &mut runs);
         assert_eq!(runs, vec![0, 4]);
+        // Inside up to the bottom of the last visited column, outside columns after it.
+        column_major_runs(3, 2, 0, 0, |_, y| y == 1, &mut runs);
+        assert_eq!(runs, vec![1, 1, 4]);
     }
 
     #[test]

@@ -70,7 +70,11 @@ pub struct Settings<'a> {
 }
 
 /// Reconciles `sessions` into the dataset directory `out` (absent or empty).
-pub fn reconcile(sessions: &[Session], out: &std::path::Path, settings: &Settings<'_>) -> Result<Report, ReconcileError> {
+pub fn reconcile(
+    sessions: &[Session],
+    out: &std::path::Path,
+    settings: &Settings<'_>,
+) -> Result<Report, ReconcileError> {
     settings
         .reconcile
         .validate()
@@ -88,9 +92,17 @@ pub fn reconcile(sessions: &[Session], out: &std::path::Path, settings: &Setting
     };
     let class_names = lookaround_map::class_names(settings.map.num_classes, settings.map.background_class);
     for session in sessions {
-        match reconcile_session(session, &class_names, settings, &mut writer, report.quality.as_mut()) {
+        match reconcile_session(
+            session,
+            &class_names,
+            settings,
+            &mut writer,
+            report.quality.as_mut(),
+        ) {
             Ok(s) => report.sessions.push(s),
-            Err(ReconcileError::Write { path, source }) => return Err(ReconcileError::Write { path, source }),
+            Err(ReconcileError::Write { path, source }) => {
+                return Err(ReconcileError::Write { path, source });
+            }
             Err(ReconcileError::Png { path, source }) => return Err(ReconcileError::Png { path, source }),
             Err(e) => report.failed.push((session.name.clone(), e.to_string())),
         }
@@ -286,11 +298,16 @@ fn check_frame(frame: &RgbdFrame, max_pixels: usize) -> Result<(u32, u32), Skip>
     let fail = |what: String| Skip(format!("frame {}: {what}", frame.sequence));
     let (w, h) = (u32::try_from(frame.width), u32::try_from(frame.height));
     let (Ok(w), Ok(h)) = (w, h) else {
-        return Err(fail(format!("size {}x{}: expected positive", frame.width, frame.height)));
+        return Err(fail(format!(
+            "size {}x{}: expected positive",
+            frame.width, frame.height
+        )));
     };
     let pixels = w as usize * h as usize;
     if pixels == 0 || pixels > max_pixels {
-        return Err(fail(format!("size {w}x{h}: expected 1 to {max_pixels} pixels ([map] max_image_pixels)")));
+        return Err(fail(format!(
+            "size {w}x{h}: expected 1 to {max_pixels} pixels ([map] max_image_pixels)"
+        )));
     }
     if frame.depth_z16.len() != pixels * 2 {
         return Err(fail(format!(
@@ -351,12 +368,19 @@ impl Labeller<'_> {
             .odometry
             .as_ref()
             .ok_or_else(|| Ok(Skip(format!("frame {seq}: no odometry recorded with it"))))?;
-        let pose_err = |which: &str, e: lookaround_daemon::pose::PoseError| Ok(Skip(format!("frame {seq}: {which}: {e}")));
+        let pose_err = |which: &str, e: lookaround_daemon::pose::PoseError| {
+            Ok(Skip(format!("frame {seq}: {which}: {e}")))
+        };
         let odom_from_base = isometry_from_pose(&odometry.pose).map_err(|e| pose_err("odometry pose", e))?;
         let base_from_camera =
             isometry_from_pose(&frame.base_from_camera).map_err(|e| pose_err("base_from_camera", e))?;
         self.depth.clear();
-        self.depth.extend(frame.depth_z16.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])));
+        self.depth.extend(
+            frame
+                .depth_z16
+                .chunks_exact(2)
+                .map(|b| u16::from_le_bytes([b[0], b[1]])),
+        );
         let map_frame = Frame {
             stamp_ns: frame.stamp_ns,
             depth: DepthImage {
@@ -375,7 +399,12 @@ impl Labeller<'_> {
             detections: &[],
         };
         self.index
-            .project(&map_frame, self.settings.map, self.settings.reconcile.tolerance_m, &mut self.projection)
+            .project(
+                &map_frame,
+                self.settings.map,
+                self.settings.reconcile.tolerance_m,
+                &mut self.projection,
+            )
             .map_err(|e| Ok(Skip(format!("frame {seq}: {e}"))))?;
         self.project_ns.push(started.elapsed().as_nanos() as u64);
 
@@ -417,7 +446,14 @@ impl Labeller<'_> {
             let object = self.objects[o.object as usize];
             let label = o.object + 1;
             let labels = &self.projection.labels;
-            column_major_runs(w, h, o.x_min, o.x_max, |x, y| labels[(y * w + x) as usize] == label, &mut self.runs);
+            column_major_runs(
+                w,
+                h,
+                o.x_min,
+                o.x_max,
+                |x, y| labels[(y * w + x) as usize] == label,
+                &mut self.runs,
+            );
             writer
                 .annotation(json!({
                     "image_id": image_id,
@@ -452,7 +488,9 @@ impl Labeller<'_> {
         // The raw detections of the same frame.
         let mut raw = Vec::new();
         if let Some(d) = &k.detections {
-            raw = self.detections(d, image_id, w, h, want_pixels, writer).map_err(Err)?;
+            raw = self
+                .detections(d, image_id, w, h, want_pixels, writer)
+                .map_err(Err)?;
         }
         if let (Some(q), Some(truth)) = (quality, self.settings.truth) {
             match truth.image(seq, w, h).map_err(Err)? {
@@ -460,7 +498,10 @@ impl Labeller<'_> {
                 Some(t) => {
                     q.reconciled.add(&t, min_px, &reconciled);
                     let above = |s: f32| -> Vec<Prediction> {
-                        raw.iter().filter(|(score, _)| *score >= s).map(|(_, p)| p.clone()).collect()
+                        raw.iter()
+                            .filter(|(score, _)| *score >= s)
+                            .map(|(_, p)| p.clone())
+                            .collect()
                     };
                     q.raw_explore.add(&t, min_px, &above(q.explore_threshold));
                     q.raw_confident.add(&t, min_px, &above(CONFIDENT_SCORE));

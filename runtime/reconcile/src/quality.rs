@@ -122,7 +122,9 @@ impl Tally {
         let mut objects: Vec<(u16, usize, u32, [u32; 4])> = Vec::new();
         let mut slot: HashMap<u16, usize> = HashMap::new();
         for (i, id) in truth.ids.iter().enumerate() {
-            let Some(class) = truth.classes.get(id) else { continue };
+            let Some(class) = truth.classes.get(id) else {
+                continue;
+            };
             let (x, y) = (i as u32 % truth.width, i as u32 / truth.width);
             let s = *slot.entry(*id).or_insert_with(|| {
                 objects.push((*id, *class, 0, [x, y, x, y]));
@@ -219,7 +221,10 @@ impl Truth {
                 serde_json::from_str(&line).map_err(|e| bad(format!("line {}: {e}", n + 1)))?;
             let field = |k: &str| bad(format!("line {}: no `{k}`", n + 1));
             let sequence = v["sequence"].as_i64().ok_or_else(|| field("sequence"))?;
-            let ids_file = v["instance_ids"].as_str().ok_or_else(|| field("instance_ids"))?.to_string();
+            let ids_file = v["instance_ids"]
+                .as_str()
+                .ok_or_else(|| field("instance_ids"))?
+                .to_string();
             let instances = v["instances"]
                 .as_array()
                 .ok_or_else(|| field("instances"))?
@@ -246,7 +251,12 @@ impl Truth {
 
     /// The truth of frame `sequence` for a `width` x `height` keyframe; `Ok(None)` if the run has no line
     /// for it.
-    pub fn image(&self, sequence: i64, width: u32, height: u32) -> Result<Option<TruthImage>, ReconcileError> {
+    pub fn image(
+        &self,
+        sequence: i64,
+        width: u32,
+        height: u32,
+    ) -> Result<Option<TruthImage>, ReconcileError> {
         let Some(frame) = self.frames.get(&sequence) else {
             return Ok(None);
         };
@@ -278,14 +288,24 @@ fn read_npy_u16(path: &Path, shape: [usize; 2]) -> Result<Vec<u16>, ReconcileErr
     let header_len = usize::from(u16::from_le_bytes([bytes[8], bytes[9]]));
     let header = std::str::from_utf8(bytes.get(10..10 + header_len).unwrap_or_default()).unwrap_or_default();
     let want = format!("'shape': ({}, {})", shape[0], shape[1]);
-    if !header.contains("'descr': '<u2'") || !header.contains("'fortran_order': False") || !header.contains(&want) {
+    if !header.contains("'descr': '<u2'")
+        || !header.contains("'fortran_order': False")
+        || !header.contains(&want)
+    {
         return Err(bad(format!("header {header:?}: expected <u2, C order, {want}")));
     }
     let data = &bytes[10 + header_len..];
     if data.len() != shape[0] * shape[1] * 2 {
-        return Err(bad(format!("{} data bytes, expected {}", data.len(), shape[0] * shape[1] * 2)));
+        return Err(bad(format!(
+            "{} data bytes, expected {}",
+            data.len(),
+            shape[0] * shape[1] * 2
+        )));
     }
-    Ok(data.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect())
+    Ok(data
+        .chunks_exact(2)
+        .map(|b| u16::from_le_bytes([b[0], b[1]]))
+        .collect())
 }
 
 /// The three sources compared.
@@ -315,8 +335,14 @@ impl Quality {
         )];
         let rows = [
             ("reconciled (map)".to_string(), &self.reconciled),
-            (format!("raw detections, score >= {}", self.explore_threshold), &self.raw_explore),
-            (format!("raw detections, score >= {CONFIDENT_SCORE}"), &self.raw_confident),
+            (
+                format!("raw detections, score >= {}", self.explore_threshold),
+                &self.raw_explore,
+            ),
+            (
+                format!("raw detections, score >= {CONFIDENT_SCORE}"),
+                &self.raw_confident,
+            ),
         ];
         for (name, t) in rows {
             lines.push(format!(
@@ -369,7 +395,10 @@ mod tests {
         };
         let mut tally = Tally::default();
         tally.add(&t, 1, std::slice::from_ref(&good));
-        assert_eq!((tally.truths, tally.predictions, tally.mask_matches, tally.box_tp), (1, 1, 1, 1));
+        assert_eq!(
+            (tally.truths, tally.predictions, tally.mask_matches, tally.box_tp),
+            (1, 1, 1, 1)
+        );
         assert!((tally.mask_iou() - 1.0).abs() < 1e-12);
         let mut wrong = Tally::default();
         let on_distractor = Prediction {
@@ -378,7 +407,15 @@ mod tests {
             box_px: [2.0, 0.0, 4.0, 1.0],
         };
         wrong.add(&t, 1, &[Prediction { class_id: 0, ..good }, on_distractor]);
-        assert_eq!((wrong.predictions, wrong.mask_matches, wrong.class_correct, wrong.box_tp), (2, 1, 0, 0));
+        assert_eq!(
+            (
+                wrong.predictions,
+                wrong.mask_matches,
+                wrong.class_correct,
+                wrong.box_tp
+            ),
+            (2, 1, 0, 0)
+        );
         assert_eq!(wrong.box_precision(), 0.0);
     }
 

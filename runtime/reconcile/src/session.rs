@@ -48,7 +48,10 @@ pub fn read_session(
 
 /// The session's last `session_end` snapshot, or its last periodic one if it has none (a daemon that was
 /// killed, or a session still being written).
-pub fn choose_snapshot(session: &Session, record_limit_bytes: usize) -> Result<ChosenSnapshot, ReconcileError> {
+pub fn choose_snapshot(
+    session: &Session,
+    record_limit_bytes: usize,
+) -> Result<ChosenSnapshot, ReconcileError> {
     let mut best: Option<(MapSnapshot, PathBuf)> = None;
     let mut undecodable = 0u64;
     let stopped = read_session(session, record_limit_bytes, |path, m| {
@@ -123,7 +126,9 @@ impl Assembler {
     /// Takes one message; returns the keyframe it completed, if any. A record that does not decode is an
     /// `Err` naming it (the keyframe in hand is kept).
     pub fn push(&mut self, m: &MessageView<'_>) -> Result<Option<Keyframe>, String> {
-        let what = |kind: &str, e: lcm_types::DecodeError| format!("{kind} at {} ns does not decode: {e}", m.log_time_ns);
+        let what = |kind: &str, e: lcm_types::DecodeError| {
+            format!("{kind} at {} ns does not decode: {e}", m.log_time_ns)
+        };
         match m.topic {
             ODOMETRY_TOPIC => {
                 let odometry = Odometry::decode(m.data).map_err(|e| what("odometry", e))?;

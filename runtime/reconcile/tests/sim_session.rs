@@ -89,14 +89,19 @@ fn a_recorded_session_reconciles_into_a_dataset_that_beats_the_floor() {
     assert_eq!(s.summary["snapshot"]["reason"], "session_end");
 
     // The dataset reads back: every image exists, every mask decodes to its area and box.
-    let coco: Value = serde_json::from_str(&std::fs::read_to_string(out.join("annotations.json")).unwrap()).unwrap();
+    let coco: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("annotations.json")).unwrap()).unwrap();
     let images = coco["images"].as_array().unwrap();
     let annotations = coco["annotations"].as_array().unwrap();
     assert!(images.len() >= 10, "{} keyframes in {STEPS} steps", images.len());
     assert!(!annotations.is_empty());
     assert_eq!(coco["categories"].as_array().unwrap().len(), 6);
     for im in images {
-        assert!(out.join("images").join(im["file_name"].as_str().unwrap()).is_file());
+        assert!(
+            out.join("images")
+                .join(im["file_name"].as_str().unwrap())
+                .is_file()
+        );
     }
     for a in annotations {
         let seg = &a["segmentation"];
@@ -115,17 +120,25 @@ fn a_recorded_session_reconciles_into_a_dataset_that_beats_the_floor() {
         assert_eq!(area, a["area"].as_i64().unwrap());
         let bbox = a["bbox"].as_array().unwrap();
         assert_eq!(cols.iter().min().copied(), bbox[0].as_i64());
-        assert_eq!(cols.iter().max().copied(), Some(bbox[0].as_i64().unwrap() + bbox[2].as_i64().unwrap() - 1));
+        assert_eq!(
+            cols.iter().max().copied(),
+            Some(bbox[0].as_i64().unwrap() + bbox[2].as_i64().unwrap() - 1)
+        );
         assert_eq!(a["mean_class_scores"].as_array().unwrap().len(), 7);
         assert!(a["category_id"].as_i64().unwrap() < 6);
     }
 
-    // Quality: the floor is what a working projection clears with margin on this home (measured 
+    // Quality: the floor is what a working projection clears with margin on this home (measured
     // figures in the crate README); a wrong pose, frame convention or occlusion rule falls far below it.
     let q = report.quality.unwrap();
     let r = &q.reconciled;
     assert!(r.truths > 0 && r.predictions > 0);
-    assert!(r.mask_iou() > FLOOR_MASK_IOU, "reconciled mask IoU {} (table: {:?})", r.mask_iou(), q.lines());
+    assert!(
+        r.mask_iou() > FLOOR_MASK_IOU,
+        "reconciled mask IoU {} (table: {:?})",
+        r.mask_iou(),
+        q.lines()
+    );
     assert!(r.box_precision() > FLOOR_BOX_PRECISION, "{:?}", q.lines());
 }
 

@@ -48,7 +48,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let mut sessions: Vec<Session> = if args.files.is_empty() {
         let dir = args.queue.clone().unwrap_or(queue.dir.clone());
         if !dir.is_dir() {
-            bail!("{}: no such queue directory (give --queue, --files or --config)", dir.display());
+            bail!(
+                "{}: no such queue directory (give --queue, --files or --config)",
+                dir.display()
+            );
         }
         lookaround_queue::sessions(&dir).with_context(|| format!("cannot list {}", dir.display()))?
     } else {
@@ -67,7 +70,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let truth = match &args.truth_dir {
         None => None,
         Some(_) if sessions.len() != 1 => {
-            bail!("--truth-dir belongs to one simulator run: select exactly one session (--sessions), not {}", sessions.len())
+            bail!(
+                "--truth-dir belongs to one simulator run: select exactly one session (--sessions), not {}",
+                sessions.len()
+            )
         }
         Some(dir) => Some(Truth::load(dir)?),
     };

@@ -8,6 +8,7 @@ use std::f64::consts::PI;
 use std::io::Write;
 use std::path::Path;
 
+use lookaround_map::{DepthImage, Detection, Frame, MaskView, PinholeIntrinsics};
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 /// One box-shaped object.
@@ -305,4 +306,47 @@ pub fn write_npy(path: &Path, descr: &str, shape: &[usize], bytes: &[u8]) -> std
     f.write_all(header.as_bytes())?;
     f.write_all(bytes)?;
     f.flush()
+}
+
+/// The map's input for one rendered view.
+pub fn map_frame<'a>(
+    cam: &Camera,
+    depth: &'a [u16],
+    world_from_camera: Isometry3<f64>,
+    detections: &'a [Detection<'a>],
+) -> Frame<'a> {
+    Frame {
+        stamp_ns: 0,
+        depth: DepthImage {
+            width: cam.width,
+            height: cam.height,
+            depth,
+            metres_per_unit: DEPTH_SCALE,
+        },
+        intrinsics: PinholeIntrinsics {
+            fx: cam.fx,
+            fy: cam.fy,
+            cx: cam.cx,
+            cy: cam.cy,
+        },
+        world_from_camera,
+        detections,
+    }
+}
+
+/// Borrowed views of owned detections.
+pub fn as_detections(dets: &[OwnedDetection]) -> Vec<Detection<'_>> {
+    dets.iter()
+        .map(|d| Detection {
+            score: d.score,
+            class_scores: &d.class_scores,
+            mask: MaskView {
+                x0: d.x0,
+                y0: d.y0,
+                width: d.width,
+                height: d.height,
+                data: &d.mask,
+            },
+        })
+        .collect()
 }
