@@ -302,7 +302,7 @@ def run(args: Args) -> dict:
         return finish("skipped", "no new complete sessions in the queue")
     labels = work / "labels"
     rec = subprocess.run(
-        [args.lookaround_bin, "reconcile", "--queue-dir", args.queue_dir, "--sessions", ",".join(sessions),
+        [args.lookaround_bin, "reconcile", "--queue", args.queue_dir, "--sessions", ",".join(sessions),
          "--out", str(labels)],
         capture_output=True,
         text=True,
@@ -312,7 +312,8 @@ def run(args: Args) -> dict:
         "returncode": rec.returncode,
         "output": rec.stdout[-2000:] + rec.stderr[-2000:],
     }
-    if rec.returncode != 0 or not (labels / "annotations.json").exists():
+    # Exit 2: some sessions failed (listed in the dataset); the others are labelled.
+    if rec.returncode not in (0, 2) or not (labels / "annotations.json").exists():
         return finish("error", f"lookaround reconcile failed (exit {rec.returncode})")
     counts = count_labels(labels)
     record["labels"] = counts

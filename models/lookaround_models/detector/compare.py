@@ -68,7 +68,7 @@ def reconcile(args: Args, out: Path) -> Path:
         return labels
     queue = Path(args.sessions) / "queue"
     _run(
-        [str(find_binary()), "reconcile", "--queue-dir", str(queue), "--out", str(labels)],
+        [str(find_binary()), "reconcile", "--queue", str(queue), "--out", str(labels)],
         out / "reconcile.log",
     )
     return labels
