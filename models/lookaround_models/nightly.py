@@ -69,7 +69,7 @@ class Args:
     """Run after a swap or rollback so the node reloads ('' = none)."""
     method: str = "ours"
     """Fine-tune method (lookaround-finetune --method)."""
-    epochs: float = 10.0
+    epochs: float = 4.0
     batch_size: int = 16
     seed: int = 0
     threads: int = 1

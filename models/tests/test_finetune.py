@@ -87,7 +87,7 @@ def setup(tmp_path_factory):
 def args_for(root, labels, weights, method, **kw):
     return finetune.Args(
         weights=str(weights), labels=str(labels), out_dir=str(root / method), method=method,
-        epochs=2, batch_size=4, lr=1e-3, **kw,
+        epochs=2, batch_size=4, lr=1e-3, train_backbone=False, **kw,
     )  # fmt: skip
 
 
@@ -140,6 +140,7 @@ def test_a_signal_stops_cleanly_and_a_new_start_resumes(setup, tmp_path):
     cmd = [
         sys.executable, "-m", "lookaround_models.detector.finetune", "--weights", str(weights),
         "--labels", str(labels), "--out-dir", str(out), "--epochs", "20", "--batch-size", "4",
+        "--train-backbone", "false",
     ]  # fmt: skip
     child = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
     for line in child.stdout:
@@ -152,7 +153,13 @@ def test_a_signal_stops_cleanly_and_a_new_start_resumes(setup, tmp_path):
     done = int(torch.load(out / "checkpoint.pt", weights_only=False)["step"])
     assert 2 <= done < 40
     resumed = finetune.Args(
-        weights=str(weights), labels=str(labels), out_dir=str(out), epochs=20, batch_size=4, max_wall_s=1e-9
+        weights=str(weights),
+        labels=str(labels),
+        out_dir=str(out),
+        epochs=20,
+        batch_size=4,
+        max_wall_s=1e-9,
+        train_backbone=False,
     )
     assert finetune.finetune(resumed) is None
     assert int(torch.load(out / "checkpoint.pt", weights_only=False)["step"]) == done, "resumed, then stopped"

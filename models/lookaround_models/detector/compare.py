@@ -49,7 +49,7 @@ class Args:
     """Comma-separated methods."""
     seeds: str = "0,1,2"
     """Comma-separated fine-tune seeds."""
-    epochs: float = 10.0
+    epochs: float = 4.0
     batch_size: int = 16
     threads: int = 1
     out_dir: str = "out/compare/frontier"

@@ -21,9 +21,12 @@ projector trained alongside and dropped after (the paper's ``f_fp``); its output
 since an unnormalised linear map satisfies any margin by growing its weights (``--normalize-triplet false``
 for the paper's literal form).
 
-Optimiser: the supplement's (SGD, lr 1e-4, momentum 0.9, weight decay 1e-5, batch 16, 10 epochs). On two CPU
-cores the backbone (MobileNetV3 + FPN) is frozen by default: the paper fine-tunes "the object detector's
-head" and the RPN; a frozen backbone also skips its backward pass (``--train-backbone`` trains it too).
+Optimiser: the supplement's SGD (momentum 0.9, weight decay 1e-5, batch 16), but with lr 1e-3, 4 epochs and
+the backbone (MobileNetV3 + FPN) trained, chosen on val-B (2026-12-17, the ground-truth fine-tune on 500
+domain-B images): the supplement's lr 1e-4 and 10 epochs with the backbone frozen (the paper fine-tunes "the
+object detector's head" and the RPN) left val-B box AP50 at 26.0 (test-B 33.9 → 35.6), this setting gave 32.8
+(test-B 48.4): an appearance shift lives in the backbone's features. ``--train-backbone false --lr 1e-4
+--epochs 10`` is the supplement's literal form (twice as fast per image: no backward through the backbone).
 
 Everything goes under ``--out-dir``: ``args.json``, ``progress.csv`` (per step: every loss term, images/s),
 ``labels.json`` for self-training (the labels it made), ``checkpoint.pt`` (every ``--checkpoint-every-s``, on
@@ -89,16 +92,17 @@ class Args:
     """L2-normalise the projector's output before distances."""
     self_training_threshold: float = 0.5
     """Self-training keeps its own detections with at least this score as labels."""
-    epochs: float = 10.0
-    """Passes over the labelled images."""
+    epochs: float = 4.0
+    """Passes over the labelled images (the supplement: 10)."""
     batch_size: int = 16
     """Images per step, all from one session."""
-    lr: float = 1e-4
+    lr: float = 1e-3
+    """SGD's learning rate (the supplement: 1e-4; see the module's docstring)."""
     momentum: float = 0.9
     weight_decay: float = 1e-5
     grad_clip: float = 10.0
-    train_backbone: bool = False
-    """Also train the backbone and FPN (frozen by default)."""
+    train_backbone: bool = True
+    """Train the backbone and FPN too (false: only the RPN and the RoI heads, the paper's reading)."""
     flip: bool = True
     """Mirror each image left to right with probability 0.5."""
     seed: int = 0
