@@ -3,7 +3,7 @@
 //! voxels are indexed, and every frame is labelled again from them; per-frame p50/p99 and the share of pixels
 //! that got an object.
 //!
-//! Run: `taskset -c 0 cargo bench -p lookaround_map --bench reconcile` (env: `LOOKAROUND_BENCH_FRAMES`, default
+//! Run: `cargo bench -p lookaround_map --bench reconcile` (env: `LOOKAROUND_BENCH_FRAMES`, default
 //! 60).
 
 #![allow(clippy::unwrap_used)] // a benchmark: a failed unwrap is a failed run

@@ -252,7 +252,7 @@ fn reconcile_session(
         Ok(())
     })?;
     if let Some(k) = assembler.take() {
-        labeller.keyframe(&k, writer, quality.as_deref_mut())?;
+        labeller.keyframe(&k, writer, quality)?;
     }
     let snapshot = &chosen.snapshot;
     let ms = (

@@ -128,9 +128,14 @@ fn a_recorded_session_reconciles_into_a_dataset_that_beats_the_floor() {
         assert!(a["category_id"].as_i64().unwrap() < 6);
     }
 
-    // Quality: the floor is what a working projection clears with margin on this home (measured
-    // figures in the crate README); a wrong pose, frame convention or occlusion rule falls far below it.
+    // Quality: measured on this home (2026-12-17) mask IoU 0.78, box precision 0.92 and recall 0.81 for the
+    // labels against 0.25 / 1.00 / 0.26 for the raw detections at 0.5; the floors leave room for a changed
+    // trajectory, while a wrong pose, frame convention or occlusion rule falls far below them, and labels
+    // that are no better than the detector's own fail the comparison.
     let q = report.quality.unwrap();
+    for line in q.lines() {
+        println!("{line}");
+    }
     let r = &q.reconciled;
     assert!(r.truths > 0 && r.predictions > 0);
     assert!(
@@ -140,8 +145,10 @@ fn a_recorded_session_reconciles_into_a_dataset_that_beats_the_floor() {
         q.lines()
     );
     assert!(r.box_precision() > FLOOR_BOX_PRECISION, "{:?}", q.lines());
+    assert!(r.mask_iou() > q.raw_explore.mask_iou(), "{:?}", q.lines());
+    assert!(r.box_recall() > q.raw_explore.box_recall(), "{:?}", q.lines());
 }
 
 /// Floors of the test (see the comment at their use).
-const FLOOR_MASK_IOU: f64 = 0.3;
-const FLOOR_BOX_PRECISION: f64 = 0.5;
+const FLOOR_MASK_IOU: f64 = 0.6;
+const FLOOR_BOX_PRECISION: f64 = 0.7;
