@@ -24,7 +24,8 @@ One run, in order, each step recorded:
 
 Every run leaves ``runs/<run>.json`` (sessions, label counts, losses, both evaluations, the decision, wall
 time) and prints one journal line. A lock file keeps runs apart; a run that dies (a crash, ``kill -9``)
-leaves its work under ``work/``, which the next run deletes; the deployed model is only ever replaced by the
+leaves its work under ``work/``, which the next run deletes (so does a run that did not deploy: its
+candidate stays there for a look until the next run starts); the deployed model is only ever replaced by the
 final rename, so it stays loadable whatever moment the job died at. A wall-time budget stops the fine-tune
 cleanly and keeps the deployed model.
 
@@ -71,6 +72,8 @@ class Args:
     """Fine-tune method (lookaround-finetune --method)."""
     epochs: float = 4.0
     batch_size: int = 16
+    finetune_flags: str = ""
+    """More lookaround-finetune flags as one shell-quoted string (e.g. "--lr 5e-4 --train-backbone false")."""
     seed: int = 0
     threads: int = 1
     """torch threads of the fine-tune and the evaluation."""
@@ -331,6 +334,7 @@ def run(args: Args) -> dict:
         "--weights", str(current / WEIGHTS_NAME), "--labels", str(labels), "--out-dir", str(ft_dir),
         "--method", args.method, "--epochs", str(args.epochs), "--batch-size", str(args.batch_size),
         "--seed", str(args.seed), "--threads", str(args.threads), "--max-wall-s", str(left_s),
+        *shlex.split(args.finetune_flags),
     ]  # fmt: skip
     ft = subprocess.run(cmd, capture_output=True, text=True)
     progress = ft_dir / "progress.csv"
@@ -360,6 +364,7 @@ def run(args: Args) -> dict:
     shutil.move(str(labels), str(state / "datasets" / run_id))
     atomic_write(used_path, json.dumps(sorted(used | set(sessions))))
     record["reload"] = reload_node(args.reload_command)
+    shutil.rmtree(work, ignore_errors=True)  # the candidate is in versions/ now
     return finish("deployed", why)
 
 

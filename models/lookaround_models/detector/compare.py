@@ -153,16 +153,17 @@ def compare(args: Args) -> Path:
     if unknown:
         raise SystemExit(f"--methods {sorted(unknown)}: expected some of {', '.join(METHODS)}")
     labels = reconcile(args, out) if set(methods) - {"ground-truth"} else None
-    for method in methods:
-        if method == "ground-truth" and not args.gt:
-            continue
-        results[method] = {}
-        for seed in [int(s) for s in args.seeds.split(",")]:
+    methods = [m for m in methods if m != "ground-truth" or args.gt]
+    results.update({m: {} for m in methods})
+    # Seed after seed, every method within a seed: a comparison cut short still compares the methods.
+    for seed in [int(s) for s in args.seeds.split(",")]:
+        for method in methods:
             weights = finetune(args, method, seed, labels, out)
             results[method][seed] = evaluate(weights, datasets, out / f"{method}-s{seed}" / "eval.json")
             print(f"compare: {method} seed {seed}: {results[method][seed]}", flush=True)
-    (out / "results.json").write_text(json.dumps({"args": asdict(args), "results": results}, indent=1))
-    (out / "results.md").write_text(markdown(results, args, time.monotonic() - t0))
+            doc = {"args": asdict(args), "results": results}
+            (out / "results.json").write_text(json.dumps(doc, indent=1))
+            (out / "results.md").write_text(markdown(results, args, time.monotonic() - t0))
     print((out / "results.md").read_text())
     return out
 

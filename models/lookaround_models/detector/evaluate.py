@@ -194,9 +194,15 @@ def _draw(
 
 
 def picture(
-    root: Path, results: list[dict], ids: list[int], out: Path, n: int = 4, score_threshold: float = 0.5
+    root: Path,
+    columns: dict[str, list[dict]],
+    ids: list[int],
+    out: Path,
+    n: int = 4,
+    score_threshold: float = 0.5,
 ) -> None:
-    """``n`` images (those with the most objects), each as ground truth | detections above the threshold."""
+    """``n`` images (those with the most objects), each as ground truth | one panel per ``columns`` entry
+    (title -> COCO results) with its detections above the threshold."""
     coco = load_coco(root)
     anns: dict[int, list[dict]] = {}
     for a in coco["annotations"]:
@@ -204,36 +210,33 @@ def picture(
             anns.setdefault(a["image_id"], []).append(a)
     chosen = sorted(ids, key=lambda i: -len(anns.get(i, [])))[:n]
     ds = DetectionDataset(root, chosen)
+
+    def box(b: list[float]) -> list[float]:
+        return [b[0], b[1], b[0] + b[2], b[1] + b[3]]
+
     rows = []
     for image_id in chosen:
         rgb = ds.image(image_id)
         gt = [
-            (
-                a["category_id"],
-                None,
-                [a["bbox"][0], a["bbox"][1], a["bbox"][0] + a["bbox"][2], a["bbox"][1] + a["bbox"][3]],
-                mask_util.decode(a["segmentation"]).astype(bool),
-            )
+            (a["category_id"], None, box(a["bbox"]), mask_util.decode(a["segmentation"]).astype(bool))
             for a in anns.get(image_id, [])
         ]
-        dt = [
-            (
-                r["category_id"],
-                r["score"],
-                [r["bbox"][0], r["bbox"][1], r["bbox"][0] + r["bbox"][2], r["bbox"][1] + r["bbox"][3]],
-                mask_util.decode(r["segmentation"]).astype(bool),
-            )
-            for r in results
-            if r["image_id"] == image_id and r["score"] >= score_threshold
-        ]
-        rows.append((_draw(rgb, gt, f"truth {image_id}"), _draw(rgb, dt, f"detections >= {score_threshold}")))
+        row = [_draw(rgb, gt, f"truth {image_id}")]
+        for title, results in columns.items():
+            dt = [
+                (r["category_id"], r["score"], box(r["bbox"]), mask_util.decode(r["segmentation"]) > 0)
+                for r in results
+                if r["image_id"] == image_id and r["score"] >= score_threshold
+            ]
+            row.append(_draw(rgb, dt, f"{title} >= {score_threshold}"))
+        rows.append(row)
     if not rows:
         return
     w, h = rows[0][0].size
-    sheet = Image.new("RGB", (2 * w + 4, len(rows) * (h + 4)), (0, 0, 0))
-    for i, (a, b) in enumerate(rows):
-        sheet.paste(a, (0, i * (h + 4)))
-        sheet.paste(b, (w + 4, i * (h + 4)))
+    sheet = Image.new("RGB", (len(rows[0]) * (w + 4) - 4, len(rows) * (h + 4)), (0, 0, 0))
+    for i, row in enumerate(rows):
+        for j, panel in enumerate(row):
+            sheet.paste(panel, (j * (w + 4), i * (h + 4)))
     sheet.save(out)
 
 
@@ -306,7 +309,7 @@ def main(argv: list[str] | None = None) -> None:
             file=sys.stderr,
         )
         if args.pictures:
-            picture(root, results, ids, out / f"{name}.png", args.pictures)
+            picture(root, {"detections": results}, ids, out / f"{name}.png", args.pictures)
     (out / "metrics.json").write_text(
         json.dumps(
             {"args": asdict(args), "weights_meta": meta, "config": asdict(config), "metrics": all_metrics},

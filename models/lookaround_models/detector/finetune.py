@@ -51,7 +51,7 @@ from torch import nn
 from torchvision.models.detection.roi_heads import fastrcnn_loss, maskrcnn_loss
 
 from lookaround_models.cli import dataclass_parser
-from lookaround_models.detector.classes import NUM_SCORES, categories
+from lookaround_models.detector.classes import NUM_CLASSES, NUM_SCORES, categories
 from lookaround_models.detector.data import DetectionDataset, hflip, load_coco
 from lookaround_models.detector.losses import batch_hard_triplet, soft_cross_entropy
 from lookaround_models.detector.model import detect, from_map_order, load_weights, save_weights
@@ -112,14 +112,19 @@ class Args:
     checkpoint_every_s: float = 300.0
     max_wall_s: float = 0.0
     """Stop cleanly after this much wall time in this process (0 = no limit); no finetuned.pt then."""
+    shuffle_labels: bool = False
+    """A control, not a method: every label's class becomes another one (seeded), λ̄ one-hot on it; the
+    candidate the nightly job's gate must refuse."""
 
 
 class PseudoLabels(DetectionDataset):
     """A pseudo-label dataset: targets also carry ``object_keys`` (a dataset-wide index of (session, u); -1
     where unknown) and ``soft`` (λ̄ in torchvision's order, [N, 7]); images know their ``session``."""
 
-    def __init__(self, root: Path):
+    def __init__(self, root: Path, shuffle_seed: int | None = None):
         super().__init__(root)
+        if shuffle_seed is not None:
+            shuffle_classes(self.anns, shuffle_seed)
         self.session_of: dict[int, str] = {}
         for image_id, im in self.images.items():
             self.session_of[image_id] = str(im.get("session", im.get("seed", "")))
@@ -153,6 +158,18 @@ class PseudoLabels(DetectionDataset):
         target["object_keys"] = torch.tensor(object_keys, dtype=torch.int64)
         target["soft"] = from_map_order(torch.tensor(soft, dtype=torch.float32).reshape(-1, NUM_SCORES))
         return image, target
+
+
+def shuffle_classes(anns: dict[int, list[dict]], seed: int) -> None:
+    """Gives every annotation of ``anns`` (in place) a class other than its own, drawn with ``seed``, and
+    λ̄ one-hot on it: labels whose boxes and masks are right and whose classes are all wrong."""
+    g = np.random.default_rng(seed)
+    for image_id in sorted(anns):
+        for a in anns[image_id]:
+            a["category_id"] = int((a["category_id"] + g.integers(1, NUM_CLASSES)) % NUM_CLASSES)
+            scores = [0.0] * NUM_SCORES
+            scores[a["category_id"]] = 1.0
+            a["mean_class_scores"] = scores
 
 
 def session_batches(dataset: PseudoLabels, batch_size: int, seed: int, epoch: int) -> list[list[int]]:
@@ -289,7 +306,7 @@ def finetune(args: Args) -> Path | None:
         labels_root = out / "self-training-labels"
         if not (labels_root / "annotations.json").exists():
             labels_root = self_training_labels(model, Path(args.labels), out, args.self_training_threshold)
-    dataset = PseudoLabels(labels_root)
+    dataset = PseudoLabels(labels_root, args.seed if args.shuffle_labels else None)
     if not len(dataset):
         raise SystemExit(f"{labels_root}: no images to fine-tune on")
     projector = (
@@ -326,7 +343,8 @@ def finetune(args: Args) -> Path | None:
     print(
         f"finetune {args.method}: {len(dataset)} images, {len(dataset.keys)} objects from {labels_root}; "
         f"{total_steps} steps of <= {args.batch_size} ({args.epochs:g} epochs); "
-        f"{'backbone trained' if args.train_backbone else 'backbone frozen'}",
+        f"{'backbone trained' if args.train_backbone else 'backbone frozen'}"
+        + ("; CLASSES SHUFFLED (a control)" if args.shuffle_labels else ""),
         flush=True,
     )
 
@@ -423,6 +441,7 @@ def finetune(args: Args) -> Path | None:
             "steps": step,
             "epochs": args.epochs,
             "seed": args.seed,
+            "shuffle_labels": args.shuffle_labels,
         },
     )
     print(f"done: {step} steps in {time.monotonic() - started:.0f} s; {path}", flush=True)

@@ -16,6 +16,10 @@ pub struct ReconcileConfig {
     /// Objects with fewer pixels in a frame are left out of that frame; stated at 640x480 and scaled with the
     /// image area (paper: 100).
     pub min_pixels: u32,
+    /// Objects the map fused from fewer detections than this are not labels in any frame (a detector's
+    /// one-view mistake becomes a map object too); their pixels are left unlabelled, not given to a
+    /// neighbour. 1 keeps every object (the paper's rule).
+    pub min_observations: u64,
     /// Bytes the snapshot's voxel index may reserve; 0: the map's `budget_bytes` (an index of a snapshot of
     /// a map within that budget always fits it).
     pub index_budget_bytes: usize,
@@ -26,6 +30,7 @@ impl Default for ReconcileConfig {
         Self {
             tolerance_m: 0.1,
             min_pixels: 100,
+            min_observations: 1,
             index_budget_bytes: 0,
         }
     }

@@ -128,6 +128,7 @@ fn summary(report: &Report, settings: &Settings<'_>, writer: &DatasetWriter) -> 
         "tolerance_m": cfg.tolerance_m,
         "tolerance_rule": "own voxel, else the nearest object-voxel centre among its 26 neighbours within tolerance_m",
         "min_pixels_at_640x480": cfg.min_pixels,
+        "min_observations": cfg.min_observations,
         "depth_range_m": [settings.map.depth_min_m, settings.map.depth_max_m],
         "class_names": lookaround_map::class_names(settings.map.num_classes, settings.map.background_class),
         "images": writer.images,
@@ -192,6 +193,7 @@ struct Labeller<'a> {
     images: u64,
     annotations: u64,
     dropped_small: u64,
+    dropped_few_views: u64,
     detections: u64,
     project_ns: Vec<u64>,
     total_ns: Vec<u64>,
@@ -238,6 +240,7 @@ fn reconcile_session(
         images: 0,
         annotations: 0,
         dropped_small: 0,
+        dropped_few_views: 0,
         detections: 0,
         project_ns: Vec::new(),
         total_ns: Vec::new(),
@@ -276,6 +279,7 @@ fn reconcile_session(
         "images": labeller.images,
         "annotations": labeller.annotations,
         "objects_dropped_small": labeller.dropped_small,
+        "objects_dropped_few_views": labeller.dropped_few_views,
         "raw_detections": labeller.detections,
         "keyframes_skipped": labeller.skipped,
         "skipped": labeller.skipped_named,
@@ -444,6 +448,11 @@ impl Labeller<'_> {
                 continue;
             }
             let object = self.objects[o.object as usize];
+            if u64::try_from(object.num_observations).unwrap_or(0) < self.settings.reconcile.min_observations
+            {
+                self.dropped_few_views += 1;
+                continue;
+            }
             let label = o.object + 1;
             let labels = &self.projection.labels;
             column_major_runs(

@@ -147,6 +147,26 @@ fn a_recorded_session_reconciles_into_a_dataset_that_beats_the_floor() {
     assert!(r.box_precision() > FLOOR_BOX_PRECISION, "{:?}", q.lines());
     assert!(r.mask_iou() > q.raw_explore.mask_iou(), "{:?}", q.lines());
     assert!(r.box_recall() > q.raw_explore.box_recall(), "{:?}", q.lines());
+
+    // `min_observations`: objects fused from fewer detections give no label anywhere, and say so.
+    let all = annotations.len() as u64;
+    for (min, expect_none) in [(3, false), (u64::MAX, true)] {
+        let cfg = ReconcileConfig {
+            min_observations: min,
+            ..ReconcileConfig::default()
+        };
+        let settings = Settings {
+            reconcile: &cfg,
+            truth: None,
+            ..settings
+        };
+        let out = tmp.path().join(format!("dataset-min-{min}"));
+        let s = &reconcile(&sessions, &out, &settings).unwrap().sessions[0];
+        let dropped = s.summary["objects_dropped_few_views"].as_u64().unwrap();
+        assert_eq!(s.annotations + dropped, all, "{}", s.summary);
+        assert_eq!(s.annotations == 0, expect_none, "{}", s.summary);
+        assert_eq!(s.images, images.len() as u64, "frames are kept, only labels go");
+    }
 }
 
 /// Floors of the test (see the comment at their use).
