@@ -12,7 +12,9 @@ One module, three runs on the same queue, in this order:
    (``previous`` = the old one) and the node reloads it.
 
 The validation set is the session's own reconciled frames: this checks the job's decisions, not that the
-labels generalise (``detector/compare.py`` measures that on held-out homes).
+labels generalise (``detector/compare.py`` measures that on held-out homes). Measured (2026-12-17, 3 epochs):
+box AP@50 on it 23.4 deployed; shuffled candidate 4.3 (kept); honest candidate 44.8, bootstrap 5th
+percentile of the difference +15.2 (deployed); the test took 230 s.
 """
 
 import json

@@ -16,9 +16,22 @@ pub struct ReconcileConfig {
     /// Objects with fewer pixels in a frame are left out of that frame; stated at 640x480 and scaled with the
     /// image area (paper: 100).
     pub min_pixels: u32,
+    /// Object voxels whose centre is lower than this (world z, metres) are floor a detection's mask bled
+    /// onto, not the object: they are left out of the projection (the map's own floor band is `[map.explored]
+    /// obstacle_min_z_m`). A very negative value keeps every voxel (the paper's rule).
+    pub floor_max_z_m: f64,
+    /// Objects whose voxels (floor left out) touch are one object (see `objects.rs`).
+    pub merge_touching: bool,
+    /// Objects with fewer voxels than this (after the floor's are left out) are not labels in any frame.
+    /// 1 keeps every object (the paper's rule); 10 was chosen on a domain-B validation session (README,
+    /// "Choosing the object rules").
+    pub min_voxels: usize,
     /// Objects the map fused from fewer detections than this are not labels in any frame (a detector's
-    /// one-view mistake becomes a map object too); their pixels are left unlabelled, not given to a
-    /// neighbour. 1 keeps every object (the paper's rule).
+    /// one-view mistake becomes a map object too). 1 keeps every object (the paper's rule); 2 was chosen on
+    /// a domain-B validation session and a short synthetic one (README, "Choosing the object rules").
+    ///
+    /// An object that is not a label still owns its voxels: its pixels stay unlabelled (background to the
+    /// fine-tune) rather than going to a neighbour.
     pub min_observations: u64,
     /// Bytes the snapshot's voxel index may reserve; 0: the map's `budget_bytes` (an index of a snapshot of
     /// a map within that budget always fits it).
@@ -30,7 +43,10 @@ impl Default for ReconcileConfig {
         Self {
             tolerance_m: 0.1,
             min_pixels: 100,
-            min_observations: 1,
+            floor_max_z_m: 0.1,
+            merge_touching: true,
+            min_voxels: 10,
+            min_observations: 2,
             index_budget_bytes: 0,
         }
     }
@@ -43,6 +59,12 @@ impl ReconcileConfig {
             return Err(format!(
                 "reconcile.tolerance_m = {}: expected a number in [0, 1] metres",
                 self.tolerance_m
+            ));
+        }
+        if !(self.floor_max_z_m.is_finite()) {
+            return Err(format!(
+                "reconcile.floor_max_z_m = {}: expected a finite height in metres",
+                self.floor_max_z_m
             ));
         }
         Ok(())

@@ -19,6 +19,7 @@ use serde_json::{Value, json};
 use crate::coco::{self, DatasetWriter, column_major_runs, segmentation};
 use crate::config::ReconcileConfig;
 use crate::error::ReconcileError;
+use crate::objects::{Label, LabelObject, label_objects};
 use crate::quality::{CONFIDENT_SCORE, Prediction, Quality, Truth};
 use crate::session::{Assembler, Keyframe, choose_snapshot, read_session};
 
@@ -129,6 +130,9 @@ fn summary(report: &Report, settings: &Settings<'_>, writer: &DatasetWriter) -> 
         "tolerance_rule": "own voxel, else the nearest object-voxel centre among its 26 neighbours within tolerance_m",
         "min_pixels_at_640x480": cfg.min_pixels,
         "min_observations": cfg.min_observations,
+        "min_voxels": cfg.min_voxels,
+        "merge_touching": cfg.merge_touching,
+        "floor_max_z_m": cfg.floor_max_z_m,
         "depth_range_m": [settings.map.depth_min_m, settings.map.depth_max_m],
         "class_names": lookaround_map::class_names(settings.map.num_classes, settings.map.background_class),
         "images": writer.images,
@@ -181,7 +185,7 @@ fn median_ms(ns: &mut [u64]) -> f64 {
 struct Labeller<'a> {
     session: &'a Session,
     settings: &'a Settings<'a>,
-    objects: Vec<&'a ObjectSnapshot>,
+    objects: Vec<LabelObject>,
     index: VoxelIndex,
     projection: Projection,
     depth: Vec<u16>,
@@ -194,6 +198,7 @@ struct Labeller<'a> {
     annotations: u64,
     dropped_small: u64,
     dropped_few_views: u64,
+    dropped_few_voxels: u64,
     detections: u64,
     project_ns: Vec<u64>,
     total_ns: Vec<u64>,
@@ -216,7 +221,13 @@ fn reconcile_session(
         0 => settings.map.budget_bytes,
         b => b,
     };
-    let lists: Vec<&[[i32; 3]]> = objects.iter().map(|o| o.voxels.as_slice()).collect();
+    let mut rules = label_objects(
+        &objects,
+        chosen.snapshot.voxel_size_m,
+        background,
+        settings.reconcile,
+    );
+    let lists: Vec<&[[i32; 3]]> = rules.objects.iter().map(|o| o.voxels.as_slice()).collect();
     let index = VoxelIndex::new(chosen.snapshot.voxel_size_m, &lists, budget).map_err(|source| {
         ReconcileError::Snapshot {
             path: chosen.file.clone(),
@@ -225,10 +236,21 @@ fn reconcile_session(
         }
     })?;
     drop(lists);
+    let not_labels = |why: Label| rules.objects.iter().filter(|o| o.label == why).count();
+    let objects_summary = json!({
+        "floor_voxels_left_out": rules.floor_voxels,
+        "objects_merged": rules.merged,
+        "label_objects": rules.objects.len(),
+        "not_labels_few_voxels": not_labels(Label::FewVoxels),
+        "not_labels_few_views": not_labels(Label::FewViews),
+    });
+    for o in &mut rules.objects {
+        o.voxels = Vec::new(); // indexed; not needed any more
+    }
     let mut labeller = Labeller {
         session,
         settings,
-        objects,
+        objects: rules.objects,
         index,
         projection: Projection::default(),
         depth: Vec::new(),
@@ -241,6 +263,7 @@ fn reconcile_session(
         annotations: 0,
         dropped_small: 0,
         dropped_few_views: 0,
+        dropped_few_voxels: 0,
         detections: 0,
         project_ns: Vec::new(),
         total_ns: Vec::new(),
@@ -275,11 +298,13 @@ fn reconcile_session(
             "voxels": labeller.index.voxels(),
             "index_bytes": labeller.index.reserved_bytes(),
             "undecodable_snapshots": chosen.undecodable,
+            "filter": objects_summary,
         },
         "images": labeller.images,
         "annotations": labeller.annotations,
         "objects_dropped_small": labeller.dropped_small,
         "objects_dropped_few_views": labeller.dropped_few_views,
+        "objects_dropped_few_voxels": labeller.dropped_few_voxels,
         "raw_detections": labeller.detections,
         "keyframes_skipped": labeller.skipped,
         "skipped": labeller.skipped_named,
@@ -447,11 +472,17 @@ impl Labeller<'_> {
                 self.dropped_small += 1;
                 continue;
             }
-            let object = self.objects[o.object as usize];
-            if u64::try_from(object.num_observations).unwrap_or(0) < self.settings.reconcile.min_observations
-            {
-                self.dropped_few_views += 1;
-                continue;
+            let object = &self.objects[o.object as usize];
+            match object.label {
+                Label::Yes => {}
+                Label::FewViews => {
+                    self.dropped_few_views += 1;
+                    continue;
+                }
+                Label::FewVoxels => {
+                    self.dropped_few_voxels += 1;
+                    continue;
+                }
             }
             let label = o.object + 1;
             let labels = &self.projection.labels;

@@ -17,6 +17,7 @@ pub mod coco;
 mod config;
 mod dataset;
 mod error;
+pub mod objects;
 pub mod quality;
 pub mod session;
 

@@ -148,21 +148,52 @@ fn a_recorded_session_reconciles_into_a_dataset_that_beats_the_floor() {
     assert!(r.mask_iou() > q.raw_explore.mask_iou(), "{:?}", q.lines());
     assert!(r.box_recall() > q.raw_explore.box_recall(), "{:?}", q.lines());
 
-    // `min_observations`: objects fused from fewer detections give no label anywhere, and say so.
-    let all = annotations.len() as u64;
-    for (min, expect_none) in [(3, false), (u64::MAX, true)] {
-        let cfg = ReconcileConfig {
-            min_observations: min,
-            ..ReconcileConfig::default()
-        };
+    // `min_voxels` and `min_observations`: objects under them give no label anywhere, and say so; with both
+    // at 1 every object in view gives one.
+    let keep_all = ReconcileConfig {
+        min_voxels: 1,
+        min_observations: 1,
+        ..ReconcileConfig::default()
+    };
+    let run = |cfg: &ReconcileConfig, name: &str| {
         let settings = Settings {
-            reconcile: &cfg,
+            reconcile: cfg,
             truth: None,
             ..settings
         };
-        let out = tmp.path().join(format!("dataset-min-{min}"));
-        let s = &reconcile(&sessions, &out, &settings).unwrap().sessions[0];
-        let dropped = s.summary["objects_dropped_few_views"].as_u64().unwrap();
+        let out = tmp.path().join(name);
+        reconcile(&sessions, &out, &settings).unwrap().sessions.remove(0)
+    };
+    let all = run(&keep_all, "dataset-all").annotations;
+    assert!(all >= annotations.len() as u64);
+    for (cfg, expect_none) in [
+        (
+            ReconcileConfig {
+                min_observations: 3,
+                ..keep_all.clone()
+            },
+            false,
+        ),
+        (
+            ReconcileConfig {
+                min_observations: u64::MAX,
+                ..keep_all.clone()
+            },
+            true,
+        ),
+        (
+            ReconcileConfig {
+                min_voxels: usize::MAX,
+                ..keep_all.clone()
+            },
+            true,
+        ),
+        (ReconcileConfig::default(), false),
+    ] {
+        let name = format!("dataset-v{}-o{}", cfg.min_voxels, cfg.min_observations);
+        let s = run(&cfg, &name);
+        let dropped = s.summary["objects_dropped_few_views"].as_u64().unwrap()
+            + s.summary["objects_dropped_few_voxels"].as_u64().unwrap();
         assert_eq!(s.annotations + dropped, all, "{}", s.summary);
         assert_eq!(s.annotations == 0, expect_none, "{}", s.summary);
         assert_eq!(s.images, images.len() as u64, "frames are kept, only labels go");
