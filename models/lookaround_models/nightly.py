@@ -66,6 +66,9 @@ class Args:
     """Validation set (COCO directory) both models are scored on."""
     lookaround_bin: str = "lookaround"
     """The lookaround binary (queue verify/list, reconcile)."""
+    config: str = ""
+    """The daemon's configuration file, given to ``lookaround reconcile --config`` (its ``[map]`` must be the
+    one the sessions were recorded with; its ``[reconcile]`` holds the label rules); '' = the defaults."""
     reload_command: str = "systemctl kill --signal=SIGHUP lookaround-detect.service"
     """Run after a swap or rollback so the node reloads ('' = none)."""
     method: str = "ours"
@@ -306,7 +309,7 @@ def run(args: Args) -> dict:
     labels = work / "labels"
     rec = subprocess.run(
         [args.lookaround_bin, "reconcile", "--queue", args.queue_dir, "--sessions", ",".join(sessions),
-         "--out", str(labels)],
+         "--out", str(labels), *(["--config", args.config] if args.config else [])],
         capture_output=True,
         text=True,
         timeout=3600,

@@ -12,9 +12,10 @@ One module, three runs on the same queue, in this order:
    (``previous`` = the old one) and the node reloads it.
 
 The validation set is the session's own reconciled frames: this checks the job's decisions, not that the
-labels generalise (``detector/compare.py`` measures that on held-out homes). Measured (2026-12-17, 3 epochs):
+labels generalise (``detector/compare.py`` measures that on held-out homes), and the labels follow the
+paper's rules (see ``site``), passed through ``lookaround-nightly --config``. Measured (2026-12-17, 3 epochs):
 box AP@50 on it 23.4 deployed; shuffled candidate 4.3 (kept); honest candidate 44.8, bootstrap 5th
-percentile of the difference +15.2 (deployed); the test took 230 s.
+percentile of the difference +15.2 (deployed); the test took 230 s (167 s on 2026-12-20).
 """
 
 import json
@@ -45,8 +46,17 @@ def site(lookaround_bin, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("nightly")
     domain_b = (ROOT / "models" / "detector_b.toml").read_text()
     config = tmp / "demo.toml"
+    # The paper's label rules (every voxel, every object): on this short session a fine-tune fits them far
+    # better than the deployed model does (+21 box AP@50 at 3 epochs, bootstrap 5th percentile +15), so the
+    # deploying branch is exercised with room to spare; with the default rules (cleaner labels the deployed
+    # model already half agrees with) the same run gained +4.1 with a 5th percentile of -3.3, and was kept.
+    paper_rules = (
+        "\n[reconcile]\nfloor_max_z_m = -1e9\nmerge_touching = false\nmin_voxels = 1\nmin_observations = 1\n"
+    )
     config.write_text(
-        domain_b + f'\n[queue]\ndir = "{tmp / "unused"}"\n[queue.keyframe]\nmax_rate_hz = 100.0\n'
+        domain_b
+        + f'\n[queue]\ndir = "{tmp / "unused"}"\n[queue.keyframe]\nmax_rate_hz = 100.0\n'
+        + paper_rules
     )
     demo = tmp / "demo"
     subprocess.run(
@@ -57,12 +67,19 @@ def site(lookaround_bin, tmp_path_factory):
     queue = demo / "queue"
     val = tmp / "val"
     subprocess.run(
-        [str(lookaround_bin), "reconcile", "--queue", str(queue), "--out", str(val)],
+        [str(lookaround_bin), "reconcile", "--config", str(config), "--queue", str(queue), "--out", str(val)],
         check=True, capture_output=True, timeout=300,
     )  # fmt: skip
     detector = tmp / "detector"
     nightly.swap(detector, nightly.install_version(detector, "offtheshelf", OFFTHESHELF, {"run": None}))
-    return {"queue": queue, "val": val, "detector": detector, "state": tmp / "state", "bin": lookaround_bin}
+    return {
+        "queue": queue,
+        "val": val,
+        "detector": detector,
+        "state": tmp / "state",
+        "bin": lookaround_bin,
+        "config": config,
+    }
 
 
 def _args(site, **kw) -> list[str]:
@@ -72,7 +89,8 @@ def _args(site, **kw) -> list[str]:
         "queue-dir": site["queue"],
         "val": site["val"],
         "lookaround-bin": site["bin"],
-        "epochs": 2,
+        "config": site["config"],
+        "epochs": 3,
         "batch-size": 8,
         "min-objects": 5,
         "bootstrap": 100,
