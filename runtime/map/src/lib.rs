@@ -43,4 +43,4 @@ pub use objects::{Scores, cosine_distance, entropy, euclidean_distance, object_b
 pub use reconcile::{INDEX_BLOCK_BYTES, ObjectInView, Projection, VoxelIndex};
 pub use snapshot::{Snapshot, class_names, write_npy_f32, write_npy_u16};
 pub use topdown::{COLUMN_ENTRY_BYTES, COLUMN_FIXED_BYTES};
-pub use voxels::{BLOCK_BYTES, BLOCK_VOXELS, VOXEL_BYTES};
+pub use voxels::{BLOCK_BYTES, BLOCK_VOXELS, NEIGHBOURS, VOXEL_BYTES};

@@ -331,6 +331,22 @@ impl VoxelPool {
     }
 }
 
+/// The offsets of a voxel's 26 neighbours (faces, edges and corners): the connectivity of the map's objects.
+pub const NEIGHBOURS: [[i32; 3]; 26] = {
+    let mut out = [[0; 3]; 26];
+    let mut n = 0;
+    let mut i: i32 = 0;
+    while i < 27 {
+        let d = [i % 3 - 1, (i / 3) % 3 - 1, i / 9 - 1];
+        if d[0] != 0 || d[1] != 0 || d[2] != 0 {
+            out[n] = d;
+            n += 1;
+        }
+        i += 1;
+    }
+    out
+};
+
 #[cfg(test)]
 mod tests {
     use std::collections::HashMap;

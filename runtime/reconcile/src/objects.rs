@@ -18,6 +18,7 @@
 use std::collections::HashMap;
 
 use lcm_types::lookaround::ObjectSnapshot;
+use lookaround_map::NEIGHBOURS;
 
 use crate::config::ReconcileConfig;
 
@@ -186,22 +187,6 @@ pub fn label_objects(
         merged,
     }
 }
-
-/// The 26 neighbours of a voxel.
-const NEIGHBOURS: [[i32; 3]; 26] = {
-    let mut out = [[0; 3]; 26];
-    let mut n = 0;
-    let mut i = 0;
-    while i < 27 {
-        let d = [i / 9 - 1, (i / 3) % 3 - 1, i % 3 - 1];
-        if !(d[0] == 0 && d[1] == 0 && d[2] == 0) {
-            out[n] = d;
-            n += 1;
-        }
-        i += 1;
-    }
-    out
-};
 
 #[cfg(test)]
 mod tests {

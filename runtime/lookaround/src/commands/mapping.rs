@@ -68,13 +68,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     // One line per reason that happened: the synchroniser's drops, the frames rejected, and the detections
     // left out of frames that were fused (the counter names of the daemon's STATUS).
-    for (name, n) in s.drops().filter(|(_, n)| *n > 0) {
-        println!("  {name}: {n}");
-    }
-    for (name, n) in c.rejected.iter().filter(|(_, n)| **n > 0) {
-        println!("  {name}: {n}");
-    }
-    for (name, n) in inputs.detection_drops().counters().filter(|(_, n)| *n > 0) {
+    let reasons = s
+        .drops()
+        .chain(c.rejected.iter().map(|(name, n)| (*name, *n)))
+        .chain(inputs.detection_drops().counters());
+    for (name, n) in reasons.filter(|(_, n)| *n > 0) {
         println!("  {name}: {n}");
     }
     if inputs.decode_errors() > 0 {

@@ -2,22 +2,7 @@
 //! its same-class neighbours' objects) and split (an object that lost voxels is flood-filled once).
 
 use super::SemanticMap;
-use crate::voxels::{BLOCK_VOXELS, EMPTY, NONE};
-
-const NEIGHBOURS: [[i32; 3]; 26] = {
-    let mut out = [[0; 3]; 26];
-    let mut n = 0;
-    let mut i: i32 = 0;
-    while i < 27 {
-        let d = [i % 3 - 1, (i / 3) % 3 - 1, i / 9 - 1];
-        if d[0] != 0 || d[1] != 0 || d[2] != 0 {
-            out[n] = d;
-            n += 1;
-        }
-        i += 1;
-    }
-    out
-};
+use crate::voxels::{BLOCK_VOXELS, EMPTY, NEIGHBOURS, NONE};
 
 impl SemanticMap {
     pub(super) fn update_objects(&mut self, hard: usize) {
