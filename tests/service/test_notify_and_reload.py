@@ -1,5 +1,6 @@
 """`lookaround run` as systemd runs it: READY=1 on the notify socket once started, WATCHDOG=1 from its loop,
-SIGHUP applies what may change and names what it refused, a bad file changes nothing, SIGTERM says
+SIGHUP applies what may change and names what it refused (against what runs: a file changed back refuses
+nothing), a bad file changes nothing, SIGTERM says
 STOPPING=1 and exits cleanly. The socket is a real AF_UNIX datagram socket, as systemd's is; a manager that
 stops reading it (its queue full) must not stall the daemon."""
 
@@ -128,6 +129,15 @@ def test_ready_watchdog_reload_and_stop(lookaround_bin, lcm_py_types, udpm_url, 
         assert counters["config_reloads"] == 1 and counters["config_reloads_failed"] == 1
         assert daemon.poll() is None
 
+        # Back to the original file: compared with what runs (the budget never changed), nothing is refused.
+        config.write_text(CONFIG)
+        daemon.send_signal(signal.SIGHUP)
+        time.sleep(0.5)
+        back = _statuses(udpm_url, lcm_py_types, 2.5)
+        assert 1 <= len(back) <= 4, "STATUS at 1 Hz again"
+        counters = {c.name: c.value for c in back[-1].counters}
+        assert counters["config_reloads"] == 2
+
         mark = len(manager.got)
         daemon.send_signal(signal.SIGTERM)
         _, err = daemon.communicate(timeout=30)
@@ -142,3 +152,4 @@ def test_ready_watchdog_reload_and_stop(lookaround_bin, lcm_py_types, udpm_url, 
     assert "systemd watchdog every 0.4 s" in err
     assert "applied: daemon.status_period_s; refused (restart to change): map.budget_bytes" in err, err
     assert "status_period_z" in err and "keeping the running configuration" in err, err
+    assert "applied: daemon.status_period_s; refused (restart to change): none" in err, err

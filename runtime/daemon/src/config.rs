@@ -9,6 +9,7 @@ use lookaround_ports::{Binding, LcmBinding};
 use serde::Deserialize;
 
 use crate::error::DaemonError;
+use crate::health::HealthConfig;
 
 /// Which policy chooses the long-term goals.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -66,6 +67,10 @@ pub struct DaemonConfig {
     pub model_path: PathBuf,
     /// Ask the policy for a new goal after this many steps (paper: N_replanning = 40).
     pub replan_steps: u32,
+    /// Ask again after this many seconds without a replan while frames are fused, whether or not the
+    /// robot moved: a robot stuck short of its goal takes no steps and would otherwise wait forever.
+    /// Seconds; 0 = steps only.
+    pub replan_idle_s: f64,
     /// One step is this much travelled distance, metres (the paper's forward step: 0.25)...
     pub step_distance_m: f64,
     /// ...or this much turning, degrees (the paper's turn: 10)...
@@ -92,6 +97,8 @@ pub struct DaemonConfig {
     pub random: RandomConfig,
     /// How the network's goals are taken (for `policy = "onnx"`).
     pub onnx: OnnxConfig,
+    /// When STATUS says degraded.
+    pub health: HealthConfig,
 }
 
 impl Default for DaemonConfig {
@@ -100,6 +107,7 @@ impl Default for DaemonConfig {
             policy: PolicyKind::Frontier,
             model_path: PathBuf::from("models/policies/untrained.onnx"),
             replan_steps: 40,
+            replan_idle_s: 10.0,
             step_distance_m: 0.25,
             step_turn_deg: 10.0,
             step_period_s: 0.0,
@@ -112,6 +120,7 @@ impl Default for DaemonConfig {
             frontier: FrontierConfig::default(),
             random: RandomConfig::default(),
             onnx: OnnxConfig::default(),
+            health: HealthConfig::default(),
         }
     }
 }
@@ -151,6 +160,14 @@ impl DaemonConfig {
                 "0 (off) or a positive number of seconds",
             );
         }
+        if !(self.replan_idle_s.is_finite() && self.replan_idle_s >= 0.0) {
+            return bad(
+                "daemon.replan_idle_s",
+                self.replan_idle_s,
+                "0 (steps only) or a positive number of seconds",
+            );
+        }
+        self.health.validate()?;
         if self.replan_steps < 1 {
             return bad("daemon.replan_steps", 0.0, "at least 1 step between replans");
         }

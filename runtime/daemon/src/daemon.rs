@@ -15,6 +15,7 @@ use lookaround_queue::KeyframeConfig;
 use crate::config::{DaemonConfig, PortsConfig};
 use crate::error::DaemonError;
 use crate::goals::GoalSource;
+use crate::health::{Health, Present, Tally};
 use crate::inputs::Inputs;
 use crate::navigate::{Navigator, goal_message};
 use crate::service::{ReloadReport, reloadable};
@@ -52,6 +53,10 @@ pub struct Daemon {
     next_disagreement: Instant,
     replan_ns: VecDeque<u64>,
     policy_ns: VecDeque<u64>,
+    /// What STATUS says of it all ([`crate::health`]).
+    health: Health,
+    /// Odometry history resets seen so far: a new one means the pose may have teleported.
+    resets_seen: u64,
 }
 
 impl Daemon {
@@ -82,6 +87,8 @@ impl Daemon {
             next_disagreement: now,
             replan_ns: VecDeque::new(),
             policy_ns: VecDeque::new(),
+            health: Health::new(config.health.clone(), now),
+            resets_seen: 0,
         })
     }
 
@@ -89,15 +96,29 @@ impl Daemon {
     pub fn turn(&mut self, wait: Duration) -> Result<(), DaemonError> {
         let fused = self.inputs.pump(wait)?;
         if !fused.is_empty() {
+            let resets = self.inputs.sync.counters().odometry_history_resets;
+            if resets != self.resets_seen {
+                // Odometry started a new history (a restart, a re-initialised base): the jump to the new
+                // pose is not motion.
+                self.resets_seen = resets;
+                self.nav.forget_pose();
+            }
             if let Some(odom_from_base) = self.inputs.last_pose {
                 self.nav
                     .count_steps(&self.inputs.map.explored_view(), &odom_from_base);
             }
-            if self.nav.wants_replan(&self.inputs.map.explored_view()) {
+            let idle = self.config.replan_idle_s > 0.0
+                && self
+                    .nav
+                    .since_replan()
+                    .is_some_and(|t| t.as_secs_f64() >= self.config.replan_idle_s);
+            if self.nav.wants_replan(&self.inputs.map.explored_view()) || idle {
                 self.replan();
             }
         }
         let now = Instant::now();
+        let tally = self.tally();
+        self.health.observe(now, tally);
         if now >= self.next_status {
             self.next_status = now + Duration::from_secs_f64(self.config.status_period_s.max(0.05));
             let status = self.status();
@@ -157,6 +178,34 @@ impl Daemon {
         }
     }
 
+    /// The totals health judges by.
+    fn tally(&self) -> Tally {
+        let c = &self.inputs.counters;
+        let s = self.inputs.sync.counters();
+        let frames_dropped = self.frames_dropped();
+        let (mut transport_errors, mut input_queue_drops) = (self.inputs.decode_errors(), 0);
+        if let Some(lcm) = &self.lcm {
+            let l = lcm.stats();
+            transport_errors += l.drops.total() + l.recv_errors;
+            input_queue_drops += l.queue_drops;
+        }
+        let all_drops: u64 = s.drops().map(|(_, v)| v).sum();
+        Tally {
+            frames_received: c.frames_received,
+            frames_fused: c.frames_fused,
+            frames_dropped,
+            odometry_dropped: all_drops
+                .saturating_sub(s.frames_dropped())
+                .saturating_sub(s.dropped(crate::sync::DropReason::DetectionsOrphaned)),
+            transport_errors,
+            input_queue_drops,
+            history_resets: s.odometry_history_resets + s.frame_history_resets,
+            publisher_conflicts: s.odometry_publisher_conflicts + s.frame_publisher_conflicts,
+            send_errors: self.counters.send_errors,
+            steps: self.nav.counters.steps,
+        }
+    }
+
     /// The STATUS message now.
     pub fn status(&self) -> Status {
         let c = &self.inputs.counters;
@@ -199,9 +248,8 @@ impl Daemon {
         );
         let mut queue_used_bytes = 0;
         let mut queue_budget_bytes = 0;
-        let mut queue_problem = None;
         if let Some(recorder) = &self.inputs.recorder {
-            let (q, last_error) = recorder.stats();
+            let (q, _) = recorder.stats();
             queue_used_bytes = q.queue_bytes;
             queue_budget_bytes = recorder.budget_bytes();
             for (name, value) in [
@@ -233,31 +281,27 @@ impl Daemon {
             ] {
                 counters.push((name.into(), value));
             }
-            if q.low_disk {
-                queue_problem =
-                    Some("recording stopped: free disk below [queue] free_floor_bytes".to_owned());
-            } else if let Some(e) = last_error {
-                queue_problem = Some(format!("frame queue: {e}"));
-            }
         }
         let dropped = self.frames_dropped();
-        let (health, detail) = if self.nav.counters.replans == 0 && self.nav.counters.replans_failed > 0 {
-            (
-                Status::HEALTH_DEGRADED,
-                self.nav.counters.last_replan_error.clone().unwrap_or_default(),
-            )
-        } else if let Some(last) = &c.last_rejection {
-            (Status::HEALTH_DEGRADED, format!("frames rejected; last: {last}"))
-        } else if let Some(problem) = queue_problem {
-            (Status::HEALTH_DEGRADED, problem)
-        } else if dropped > 0 {
-            (
-                Status::HEALTH_DEGRADED,
-                format!("{dropped} frames dropped (see the dropped_* counters)"),
-            )
-        } else {
-            (Status::HEALTH_OK, "ok".into())
+        let storage = self
+            .inputs
+            .recorder
+            .as_ref()
+            .and_then(|r| r.stopped_reason())
+            .map(|why| format!("frame queue: {why}"));
+        let present = Present {
+            last_arrival: self.inputs.last_arrival,
+            replan_error: self.nav.replan_error(),
+            storage: storage.as_deref(),
+            last_rejection: c.last_rejection.as_deref(),
         };
+        let verdict = self.health.judge(Instant::now(), &self.tally(), &present);
+        let health = if verdict.is_ok() {
+            Status::HEALTH_OK
+        } else {
+            Status::HEALTH_DEGRADED
+        };
+        let detail = verdict.detail();
         let stage = |name: &str, q: &VecDeque<u64>| StageLatency {
             name: name.into(),
             p50_ns: percentile(q, 50.0) as i64,
@@ -353,6 +397,7 @@ impl Daemon {
             d.model_path.clone_from(&self.config.model_path);
             self.source.reconfigure(&d);
             self.nav.set_config(&d);
+            self.health.set_config(&d.health);
             self.config = d;
         }
         if report.applied.iter().any(|k| k.starts_with("queue.keyframe"))

@@ -51,6 +51,9 @@ pub struct Inputs {
     /// Frame arrival to map updated, nanoseconds (newest last, bounded).
     pub arrival_to_fused_ns: std::collections::VecDeque<u64>,
     arrivals: std::collections::VecDeque<(i64, Instant)>,
+    /// When each input last delivered a message, in `lookaround_daemon::health::INPUTS` order (rgbd,
+    /// odometry, detections).
+    pub last_arrival: [Option<Instant>; 3],
 }
 
 impl Inputs {
@@ -85,13 +88,23 @@ impl Inputs {
             fuse_ns: Default::default(),
             arrival_to_fused_ns: Default::default(),
             arrivals: Default::default(),
+            last_arrival: [None; 3],
         })
     }
 
     /// Keeps fused keyframes and map snapshots in the frame queue configured by `queue` (opened, and what
     /// a crash left recovered, here).
     pub fn record(&mut self, queue: QueueConfig) -> Result<(), DaemonError> {
-        self.recorder = Some(Recorder::open(queue)?);
+        self.record_reporting(queue, &mut |_, _| {})
+    }
+
+    /// [`Inputs::record`], calling `before_recovery(part, bytes)` before each unfinished file is recovered.
+    pub fn record_reporting(
+        &mut self,
+        queue: QueueConfig,
+        before_recovery: &mut dyn FnMut(&std::path::Path, u64),
+    ) -> Result<(), DaemonError> {
+        self.recorder = Some(Recorder::open(queue, before_recovery)?);
         Ok(())
     }
 
@@ -118,6 +131,7 @@ impl Inputs {
             match self.odometry.recv(Duration::ZERO) {
                 Ok(Some(o)) => {
                     self.counters.odometry_received += 1;
+                    self.last_arrival[1] = Some(Instant::now());
                     self.sync.push_odometry(&o);
                 }
                 Ok(None) => break,
@@ -132,6 +146,7 @@ impl Inputs {
             match self.detections.recv(Duration::ZERO) {
                 Ok(Some(d)) => {
                     self.counters.detections_received += 1;
+                    self.last_arrival[2] = Some(Instant::now());
                     let now = self.now_ns();
                     self.sync.push_detections(d, now);
                 }
@@ -155,6 +170,7 @@ impl Inputs {
         match self.rgbd.recv(wait) {
             Ok(Some(frame)) => {
                 self.counters.frames_received += 1;
+                self.last_arrival[0] = Some(Instant::now());
                 let now = self.now_ns();
                 if self.arrivals.len() >= 64 {
                     self.arrivals.pop_front();

@@ -4,7 +4,7 @@
 //! [`inputs`]), the goal loop ([`navigate`], with the goal sources of [`goals`]), the [`Daemon`] that
 //! publishes GOAL, STATUS and DISAGREEMENT, the frame queue's writer thread ([`recorder`]) and reading
 //! back what it wrote ([`recordings`]), life under systemd ([`service`]), and the simulated robot's side
-//! of the same messages ([`simulated`], the mirror of `ingest`). Not for: algorithms (`lookaround_map`, `lookaround_plan`, `lookaround_policy` take plain
+//! of the same messages ([`simulated`], the mirror of `ingest`), and what STATUS says of it all ([`health`]). Not for: algorithms (`lookaround_map`, `lookaround_plan`, `lookaround_policy` take plain
 //! data), wire formats (`lcm_types`, `lookaround_lcm`), or the binary's command line.
 //!
 //! Errors are [`DaemonError`]; frames the map refuses are counted, not raised. Logs go through `tracing`.
@@ -13,6 +13,7 @@ pub mod config;
 pub mod daemon;
 pub mod error;
 pub mod goals;
+pub mod health;
 pub mod ingest;
 pub mod inputs;
 pub mod navigate;

@@ -58,6 +58,10 @@ pub struct Navigator {
     travelled_m: f64,
     turned_rad: f64,
     last_step_at: Instant,
+    /// When the last replan was asked for (successful or not).
+    last_replan_at: Option<Instant>,
+    /// Whether the last replan failed.
+    failing: bool,
 }
 
 const MAX_KEPT_GOALS: usize = 4096;
@@ -84,7 +88,28 @@ impl Navigator {
             travelled_m: 0.0,
             turned_rad: 0.0,
             last_step_at: Instant::now(),
+            last_replan_at: None,
+            failing: false,
         }
+    }
+
+    /// Why the last replan failed, while no replan has succeeded since.
+    pub fn replan_error(&self) -> Option<&str> {
+        self.failing
+            .then_some(self.counters.last_replan_error.as_deref())
+            .flatten()
+    }
+
+    /// Time since the last replan was asked for (`None` before the first).
+    pub fn since_replan(&self) -> Option<std::time::Duration> {
+        self.last_replan_at.map(|t| t.elapsed())
+    }
+
+    /// Forgets the last pose, so the next one starts the motion count afresh: the pose teleported (a
+    /// simulator restarted, odometry re-initialised) and the jump is not motion.
+    pub fn forget_pose(&mut self) {
+        self.last_pose = None;
+        self.last_stamp = None;
     }
 
     /// Takes a reloaded configuration: later steps, replans and plans use it; the goal in hand, the
@@ -178,6 +203,8 @@ impl Navigator {
         let start = self.pose()?;
         let result = self.choose_and_plan(view, start, choose);
         self.steps_since_replan = 0;
+        self.last_replan_at = Some(Instant::now());
+        self.failing = result.is_err();
         match &result {
             Ok(chosen) => {
                 self.counters.replans += 1;

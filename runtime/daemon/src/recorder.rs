@@ -42,6 +42,8 @@ enum Job {
 struct Shared {
     stats: QueueStats,
     last_error: Option<String>,
+    /// Why the queue is not recording right now (`FrameQueue::stopped_reason`), `None` while it records.
+    stopped: Option<String>,
 }
 
 /// The daemon's end of the frame queue.
@@ -75,14 +77,22 @@ impl std::fmt::Debug for Keyframe {
 impl Recorder {
     /// Opens the queue (recovering what a crash left) here, so a bad directory stops the start, then starts
     /// the writer thread.
-    pub fn open(config: QueueConfig) -> Result<Self, DaemonError> {
+    ///
+    /// `before_recovery(part, bytes)` is called before each unfinished file is recovered (a service extends
+    /// its start timeout by what that file will take: see [`crate::service::Notifier::extend_for_recovery`]).
+    pub fn open(
+        config: QueueConfig,
+        before_recovery: &mut dyn FnMut(&std::path::Path, u64),
+    ) -> Result<Self, DaemonError> {
         config.validate().map_err(DaemonError::QueueConfig)?;
         let dir = config.dir.clone();
         let budget_bytes = config.budget_bytes;
         let snapshot_period_ns =
             (config.map_snapshot_period_s > 0.0).then_some((config.map_snapshot_period_s * 1e9) as i64);
         let keyframer = Keyframer::new(&config.keyframe);
-        let mut queue = FrameQueue::open(config).map_err(|source| DaemonError::QueueOpen { dir, source })?;
+        let now_ns = crate::timing::wall_ns();
+        let mut queue = FrameQueue::open_reporting(config, now_ns, before_recovery)
+            .map_err(|source| DaemonError::QueueOpen { dir, source })?;
         for recovery in queue.recoveries() {
             match recovery {
                 Recovery::Recovered { path, messages } => tracing::warn!(
@@ -102,6 +112,7 @@ impl Recorder {
         let shared = Arc::new(Mutex::new(Shared {
             stats: queue.stats(),
             last_error: None,
+            stopped: queue.stopped_reason(),
         }));
         let (tx, rx) = std::sync::mpsc::sync_channel::<Job>(PENDING_KEYFRAMES);
         let report = Arc::clone(&shared);
@@ -128,6 +139,7 @@ impl Recorder {
                     };
                     let mut s = report.lock().unwrap_or_else(PoisonError::into_inner);
                     s.stats = queue.stats();
+                    s.stopped = queue.stopped_reason();
                     if let Err(e) = result {
                         s.last_error = Some(e.to_string());
                     }
@@ -224,6 +236,14 @@ impl Recorder {
         let mut s = self.shared.lock().unwrap_or_else(PoisonError::into_inner);
         s.last_error
             .get_or_insert_with(|| "the frame-queue thread stopped".into());
+        s.stopped = Some("the frame-queue thread stopped; nothing is recorded until a restart".into());
+    }
+
+    /// Why nothing is being recorded right now (a write error, free disk under the floor, the writer
+    /// gone); `None` while recording works. Unlike the last error, this clears when recording resumes.
+    pub fn stopped_reason(&self) -> Option<String> {
+        let s = self.shared.lock().unwrap_or_else(PoisonError::into_inner);
+        s.stopped.clone()
     }
 
     /// Whether anything was recorded this session (a session-end snapshot belongs only to such a session).

@@ -91,6 +91,16 @@ impl Notifier {
         }
     }
 
+    /// Before recovering an unfinished queue file of `bytes` (start-up, before READY): extends systemd's
+    /// start timeout by what that may take at the slowest measured recovery rate
+    /// ([`RECOVERY_WORST_BYTES_PER_S`]) plus a margin, so a large file at a high zstd level does not get the
+    /// service killed mid-recovery and recovered again at every restart. Returns the extension sent.
+    pub fn extend_for_recovery(&mut self, bytes: u64) -> Duration {
+        let extension = recovery_allowance(bytes);
+        self.send(&[&format!("EXTEND_TIMEOUT_USEC={}", extension.as_micros())]);
+        extension
+    }
+
     /// A reload begins: `RELOADING=1` with the `CLOCK_MONOTONIC` time systemd asks for since v253.
     pub fn reloading(&mut self) {
         let monotonic = nix::time::clock_gettime(nix::time::ClockId::CLOCK_MONOTONIC)
@@ -105,6 +115,15 @@ impl Notifier {
     pub fn stopping(&mut self) {
         self.send(&["STOPPING=1"]);
     }
+}
+
+/// The slowest recovery rate measured (a zstd 19 file, `runtime/queue/README.md`, Recovery time: 0.7 MB/s),
+/// rounded down, bytes per second.
+pub const RECOVERY_WORST_BYTES_PER_S: u64 = 500_000;
+
+/// How long recovering a file of `bytes` may take: at [`RECOVERY_WORST_BYTES_PER_S`], plus 10 s.
+pub fn recovery_allowance(bytes: u64) -> Duration {
+    Duration::from_secs(10) + Duration::from_secs_f64(bytes as f64 / RECOVERY_WORST_BYTES_PER_S as f64)
 }
 
 /// A status text on one line (a newline would start a new assignment in the protocol).
@@ -166,6 +185,53 @@ pub fn changed_keys(old: &toml::Table, new: &toml::Table) -> Vec<String> {
     keys
 }
 
+/// The file as it now runs after a reload of `new` over `running` that refused `refused`: `new` with each
+/// refused key put back to its value in `running` (removed where `running` had none). The next reload
+/// compares against this, so a file changed and then changed back reports nothing refused.
+pub fn in_effect(running: &toml::Table, new: &toml::Table, refused: &[String]) -> toml::Table {
+    let mut out = new.clone();
+    for key in refused {
+        let path: Vec<&str> = key.split('.').collect();
+        let old = lookup(running, &path).cloned();
+        set_path(&mut out, &path, old);
+    }
+    out
+}
+
+fn lookup<'a>(table: &'a toml::Table, path: &[&str]) -> Option<&'a toml::Value> {
+    let (last, parents) = path.split_last()?;
+    let mut t = table;
+    for p in parents {
+        t = t.get(*p)?.as_table()?;
+    }
+    t.get(*last)
+}
+
+fn set_path(table: &mut toml::Table, path: &[&str], value: Option<toml::Value>) {
+    let Some((last, parents)) = path.split_last() else {
+        return;
+    };
+    let mut t = table;
+    for p in parents {
+        if value.is_none() && !t.contains_key(*p) {
+            return;
+        }
+        let entry = t
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let Some(inner) = entry.as_table_mut() else { return };
+        t = inner;
+    }
+    match value {
+        Some(v) => {
+            t.insert(last.to_string(), v);
+        }
+        None => {
+            t.remove(*last);
+        }
+    }
+}
+
 fn flatten<'a>(prefix: &str, table: &'a toml::Table, out: &mut BTreeMap<String, &'a toml::Value>) {
     for (k, v) in table {
         let key = if prefix.is_empty() {
@@ -199,6 +265,36 @@ mod tests {
             ["daemon.replan_steps", "map.budget_bytes", "queue.dir"]
         );
         assert!(changed_keys(&old, &old).is_empty());
+    }
+
+    #[test]
+    fn a_file_changed_and_changed_back_reports_nothing_refused() {
+        let original = table("[daemon]\nreplan_steps = 40\n[map]\nbudget_bytes = 5\n");
+        let edited = table("[daemon]\nreplan_steps = 20\n[map]\nbudget_bytes = 9\n[lcm]\nurl = \"x\"\n");
+        let changed = changed_keys(&original, &edited);
+        let refused: Vec<String> = changed.iter().filter(|k| !reloadable(k)).cloned().collect();
+        assert_eq!(refused, ["lcm.url", "map.budget_bytes"]);
+        let running = in_effect(&original, &edited, &refused);
+        // What runs: the applied key from the new file, the refused ones as they were.
+        assert_eq!(
+            running,
+            table("[daemon]\nreplan_steps = 20\n[map]\nbudget_bytes = 5\n[lcm]\n")
+        );
+        // Back to the original file: only the applied key changed, nothing to refuse.
+        let back = changed_keys(&running, &original);
+        assert_eq!(back, ["daemon.replan_steps"]);
+        assert!(back.iter().all(|k| reloadable(k)));
+    }
+
+    #[test]
+    fn a_recovery_allowance_covers_the_slowest_measured_rate() {
+        // 256 MiB (the largest file) at 0.7 MB/s takes ~6.4 minutes; the allowance is longer.
+        let big = recovery_allowance(256 << 20);
+        assert!(
+            big > Duration::from_secs_f64((256u64 << 20) as f64 / 700_000.0),
+            "{big:?}"
+        );
+        assert_eq!(recovery_allowance(0), Duration::from_secs(10));
     }
 
     #[test]

@@ -23,7 +23,8 @@
 //!   — is dropped and counted (`dropped_odometry_ahead`, `dropped_frame_ahead`), never adopted. A stream
 //!   may run faster than the receiver's clock (a simulator stepping ahead, a log replayed at full speed)
 //!   as long as no single step leads by more than the tolerance.
-//! - A message behind the history by at most `max_future_ns` is late or reordered: dropped and counted
+//! - A message behind the history by at most `max_future_ns` (and, for odometry, within reach of the
+//!   history's sample nearest in time) is late or reordered: dropped and counted
 //!   (`dropped_odometry_backwards`, `dropped_out_of_order`), nothing more; a clock stepped back by less
 //!   than that heals by itself once its stamps pass the history's newest.
 //! - A message that does not fit otherwise (further behind, or an odometry pose out of reach) is dropped
@@ -348,11 +349,12 @@ impl Limits {
     }
 
     /// How a message at `stamp_ns` stands to a history whose newest is `newest_ns`; `reachable` whether it
-    /// is within reach of the newest (odometry; `true` for frames).
+    /// is within reach of the history (odometry: of the newest sample, or of the sample nearest in time
+    /// for a message behind the newest; `true` for frames).
     fn fit(&self, stamp_ns: i64, newest_ns: Option<i64>, reachable: bool) -> Fit {
         match newest_ns {
             Some(newest) if stamp_ns <= newest => {
-                if newest.saturating_sub(stamp_ns) <= self.max_future_ns {
+                if reachable && newest.saturating_sub(stamp_ns) <= self.max_future_ns {
                     Fit::Late
                 } else {
                     Fit::Foreign
@@ -496,9 +498,22 @@ impl Synchroniser {
         let position_m = Some(pose.translation.vector);
         let newest = self.odometry.back();
         let behind = newest.is_some_and(|(t, _)| stamp_ns <= *t);
-        let reachable = newest.is_none_or(|(t, p)| {
+        // Ahead of the history: reachable from its newest sample. Behind it: from the sample nearest in
+        // time, so a late sample of the same robot fits and one of another robot (its clock close to
+        // ours) does not — that one is a second publisher, not a reordering.
+        let reference = if behind {
+            let i = self.odometry.partition_point(|(t, _)| *t < stamp_ns);
+            [i.checked_sub(1), Some(i)]
+                .into_iter()
+                .flatten()
+                .filter_map(|k| self.odometry.get(k))
+                .min_by_key(|(t, _)| (stamp_ns - *t).unsigned_abs())
+        } else {
+            newest
+        };
+        let reachable = reference.is_none_or(|(t, p)| {
             self.limits
-                .reachable(Some(p.translation.vector), position_m, stamp_ns - *t)
+                .reachable(Some(p.translation.vector), position_m, (stamp_ns - *t).abs())
         });
         let fit = self.limits.fit(stamp_ns, newest.map(|(t, _)| *t), reachable);
         let counters = TimeCounters {
@@ -1149,6 +1164,49 @@ mod tests {
             s.counters().time_events()[2],
             ("odometry_publisher_conflicts", c.odometry_publisher_conflicts)
         );
+    }
+
+    #[test]
+    fn a_second_simulator_started_later_is_a_conflict() {
+        // What two `lookaround sim` on one URL look like: each stamps start + simulated time (0.5 s per
+        // step at 10 steps a second), so the first runs ahead of the second by what it has done so far.
+        let clock = TestClock::default();
+        let mut s = timed(&clock);
+        let sim = |start_ns: i64, step: i64| start_ns + step * 500 * MS;
+        for k in 0..100i64 {
+            let t = k * 100 * MS;
+            clock.set(T0 + t);
+            s.push_odometry(&odom(sim(T0, k), 6.1));
+            s.push_frame(frame(k, sim(T0, k)), t);
+            if k >= 40 {
+                let j = k - 40;
+                clock.set(T0 + t + 50 * MS);
+                s.push_odometry(&odom(sim(T0 + 4_000 * MS, j), 2.65));
+                s.push_frame(frame(j, sim(T0 + 4_000 * MS, j)), t + 50 * MS);
+            }
+            while s.poll(t).is_some() {}
+        }
+        let c = s.counters();
+        assert!(c.odometry_publisher_conflicts >= 50, "{c:?}");
+        assert!(c.frame_publisher_conflicts >= 50, "{c:?}");
+    }
+
+    #[test]
+    fn a_second_robot_whose_clock_is_close_is_a_conflict_not_a_reordering() {
+        // Robot B at x = 20 m stamps 1 s behind robot A: within the reordering tolerance, out of reach.
+        let clock = TestClock::default();
+        let mut s = timed(&clock);
+        let mut robot = Robot::new();
+        robot.drive(&mut s, &clock, 0, 2_000 * MS, 0, 0.0);
+        for k in 0..20 {
+            let t = 2_000 * MS + k * 100 * MS;
+            robot.drive(&mut s, &clock, t, t + 100 * MS, 0, 0.0);
+            s.push_odometry(&odom(T0 + t - 1_000 * MS, 20.0));
+        }
+        let c = s.counters();
+        assert!(c.odometry_publisher_conflicts >= 19, "{c:?}");
+        assert_eq!(c.odometry_history_resets, 0);
+        assert!(robot.fused.len() >= 35, "{} fused", robot.fused.len());
     }
 
     #[test]

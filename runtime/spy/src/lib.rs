@@ -129,7 +129,7 @@ impl Spy {
             let _ = writeln!(
                 out,
                 "{:<28} {:<30} {:>8} {:>8.1} {:>10} {:>7} {:>7}",
-                channel,
+                printable(channel),
                 s.type_name.unwrap_or("?"),
                 s.messages,
                 s.rate_hz,
@@ -148,6 +148,20 @@ impl Spy {
         }
         out
     }
+}
+
+/// `name` safe for a terminal: control characters (escape sequences, newlines, bells) as `\u{1b}`-style
+/// escapes, the rest as it is. A channel name is whatever a sender put on the wire.
+pub fn printable(name: &str) -> String {
+    name.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_unicode().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -222,6 +236,18 @@ mod tests {
             table.contains("lookaround.goal_t") && table.contains("OTHER"),
             "{table}"
         );
+    }
+
+    #[test]
+    fn control_characters_in_channel_names_reach_the_terminal_escaped() {
+        let mut spy = Spy::new();
+        spy.observe("EVIL\u{1b}[2J\u{1b}[H\n\u{7}", 0, b"x");
+        spy.observe("CAFÉ", 0, b"x");
+        let table = spy.table();
+        assert!(!table.chars().any(|c| c.is_control() && c != '\n'), "{table:?}");
+        assert!(table.contains("EVIL\\u{1b}[2J\\u{1b}[H\\u{a}\\u{7}"), "{table}");
+        assert!(table.contains("CAFÉ"));
+        assert_eq!(table.lines().count(), 3);
     }
 
     #[test]

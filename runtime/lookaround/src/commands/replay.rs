@@ -79,7 +79,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         Ok(()) => published += 1,
         Err(e) => {
             if failed == 0 {
-                tracing::warn!("replay: cannot publish on {channel}: {e} (counted; going on)");
+                tracing::warn!(
+                    "replay: cannot publish on {}: {e} (counted; going on)",
+                    lookaround_spy::printable(channel)
+                );
             }
             failed += 1;
         }

@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use lookaround_daemon::service::{Notifier, changed_keys};
+use lookaround_daemon::service::{Notifier, changed_keys, in_effect};
 use lookaround_daemon::{Daemon, Inputs, PolicyKind};
 use lookaround_ports::Ports;
 
@@ -43,8 +43,9 @@ fn read_table(path: Option<&Path>) -> anyhow::Result<toml::Table> {
         .with_context(|| format!("bad config {}", path.display()))
 }
 
-/// The ports, the map and its recorder, and the daemon of `config`.
-fn open(config: &Config) -> anyhow::Result<Daemon> {
+/// The ports, the map and its recorder, and the daemon of `config`; before each unfinished queue file is
+/// recovered, `notifier` extends the service's start timeout.
+fn open(config: &Config, notifier: &mut Notifier) -> anyhow::Result<Daemon> {
     let lcm = Arc::new(
         lookaround_lcm::Lcm::new(&config.lcm.url)
             .with_context(|| format!("cannot open LCM URL {:?}", config.lcm.url))?,
@@ -52,7 +53,15 @@ fn open(config: &Config) -> anyhow::Result<Daemon> {
     let mut ports = Ports::with_lcm(lcm);
     let mut inputs = Inputs::open(&mut ports, &config.ports, config.map.clone(), config.sync.clone())?;
     if let Some(queue) = config.queue.clone() {
-        inputs.record(queue)?;
+        inputs.record_reporting(queue, &mut |part, bytes| {
+            let extension = notifier.extend_for_recovery(bytes);
+            tracing::info!(
+                "run: recovering {} ({:.1} MB); start timeout extended by {:.0} s",
+                part.display(),
+                bytes as f64 / 1e6,
+                extension.as_secs_f64()
+            );
+        })?;
     }
     Ok(Daemon::new(&mut ports, &config.ports, inputs, &config.daemon)?)
 }
@@ -65,7 +74,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if let Some(policy) = args.policy {
         config.daemon.policy = policy;
     }
-    let mut daemon = open(&config)?;
+    let mut notifier = Notifier::from_env();
+    let mut daemon = open(&config, &mut notifier)?;
     let stop = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(signal, Arc::clone(&stop)).context("cannot install signal handlers")?;
@@ -75,7 +85,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .context("cannot install the SIGHUP handler")?;
     // The running file's keys, to tell a reload what changed (the command line's overrides stay).
     let mut running = read_table(args.config.as_deref())?;
-    let mut notifier = Notifier::from_env();
     let url = if config.lcm.url.is_empty() {
         "default URL"
     } else {
@@ -113,7 +122,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                         let keyframe = new.queue.as_ref().map(|q| &q.keyframe);
                         let report = daemon.reload(&new.daemon, keyframe, &changed);
                         tracing::info!("run: reloaded {}: {}", path.display(), report.line());
-                        running = table;
+                        // Compared with what runs, not with the file: refused keys keep their old values.
+                        running = in_effect(&running, &table, &report.refused);
                     }
                     Err(e) => {
                         daemon.counters.reloads_failed += 1;
