@@ -1,6 +1,7 @@
 //! The daemon's health: a small state machine over what it can observe now and over a sliding window.
 //!
-//! STATUS says `HEALTH_OK` or `HEALTH_DEGRADED` with the reasons in `health_detail`. Every rule below is
+//! STATUS says `HEALTH_OK` or `HEALTH_DEGRADED` with the reasons in `health_detail`, each as `cause: words`
+//! (`stale_rgbd: no rgbd message for 4.2 s (daemon.health.stale_rgbd_s = 3)`). Every rule below is
 //! judged afresh at each STATUS, from the present state or from what changed over the last
 //! [`HealthConfig::window_s`], so health returns to ok by itself once its cause clears — nothing is
 //! cumulative since start. (`HEALTH_FAILED` is not sent: a daemon that cannot go on exits non-zero and
@@ -183,12 +184,17 @@ impl Verdict {
         self.reasons.iter().any(|r| r.cause == cause)
     }
 
-    /// `health_detail`: "ok", or every reason, most urgent first, separated by "; ".
+    /// `health_detail`: "ok", or every reason as `cause: words`, most urgent first, separated by "; "
+    /// (the cause names are the module table's, for grep and for tools).
     pub fn detail(&self) -> String {
         if self.is_ok() {
             return "ok".into();
         }
-        let parts: Vec<&str> = self.reasons.iter().map(|r| r.detail.as_str()).collect();
+        let parts: Vec<String> = self
+            .reasons
+            .iter()
+            .map(|r| format!("{}: {}", r.cause, r.detail))
+            .collect();
         parts.join("; ")
     }
 }
