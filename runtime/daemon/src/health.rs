@@ -608,7 +608,9 @@ mod tests {
         );
         assert!(
             v.detail()
-                .starts_with("recording stopped: disk full; the last replan failed")
+                .starts_with("storage: recording stopped: disk full; replan_failing: the last replan failed"),
+            "{}",
+            v.detail()
         );
         assert!(h.judge(now, &running(1), &fresh(now)).is_ok());
     }
