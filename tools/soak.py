@@ -243,7 +243,7 @@ def scenario_hostile(ctx):
     total = sum(sent.values())
     drops = counter(watch, "lcm_reassembly_drops") + counter(watch, "port_decode_errors")
     expected = round((took + 1.0) * 10)
-    held = ctx["daemon"].poll() is None and frames >= 0.9 * expected and recovered is not None
+    held = ctx["daemon"].poll() is None and min(frames, fused) >= 0.9 * expected and recovered is not None
     return {
         "scenario": "hostile",
         "sent": f"{total:,} malformed datagrams of {len(sent)} kinds in {took:.0f} s ({total / took:,.0f}/s)",
@@ -260,6 +260,8 @@ def scenario_time(ctx):
     watch, types = ctx["watch"], ctx["types"]
     lc = ctx["lcm"].LCM(ctx["url"])
     t0 = watch.mark()
+    names = ("dropped_odometry_ahead", "dropped_frame_ahead", "dropped_odometry_backwards")
+    before = {n: counter(watch, n) for n in names}
     day = 86_400 * 10**9
     now = time.time_ns()
     odom = types.odometry_t()
@@ -275,14 +277,15 @@ def scenario_time(ctx):
     odom.stamp_ns = now - 60 * 10**9
     lc.publish("LOOKAROUND_ODOM", odom.encode())
     fused = fused_through(watch, 4.0)
-    ahead = counter(watch, "dropped_odometry_ahead") + counter(watch, "dropped_frame_ahead")
+    delta = {n: counter(watch, n) - before[n] for n in names}
+    ahead = delta["dropped_odometry_ahead"] + delta["dropped_frame_ahead"]
     recovered = watch.wait_ok(10)
-    held = fused >= 20 and ahead >= 1 and recovered is not None
+    held = fused >= 20 and ahead == 2 and recovered is not None
     return {
         "scenario": "time",
         "sent": "1 odometry sample and 1 frame stamped now + 1 day, 1 odometry sample now - 60 s",
         "survived": f"{fused} frames fused in the 4 s after; {ahead} dropped as ahead, "
-        f"{counter(watch, 'dropped_odometry_backwards')} odometry dropped as behind (all run)",
+        f"{delta['dropped_odometry_backwards']} odometry dropped as behind",
         "health": causes(watch.between(t0)),
         "back_to_ok_s": recovered,
         "held": held,

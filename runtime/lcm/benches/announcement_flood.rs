@@ -87,6 +87,7 @@ fn run(port: u16, frames: u64, hz: f64, rate: u32, sources: usize, channel: &'st
     let options = SubscribeOptions {
         queue_capacity: 64,
         overflow: Overflow::DropOldest,
+        fingerprint: None,
     };
     let sub = receiver.subscribe_with(CHANNEL, options).unwrap();
     let stop = Arc::new(AtomicBool::new(false));

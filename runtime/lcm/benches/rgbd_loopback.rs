@@ -54,6 +54,7 @@ fn receive(url: &str, frames: u64, publish: impl FnOnce() -> (u64, Vec<u64>)) ->
     let options = SubscribeOptions {
         queue_capacity: 64,
         overflow: Overflow::DropOldest,
+        fingerprint: None,
     };
     let sub = lcm.subscribe_with(CHANNEL, options).unwrap();
     let done = Arc::new(AtomicBool::new(false));

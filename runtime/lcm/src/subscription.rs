@@ -29,6 +29,11 @@ pub struct SubscribeOptions {
     pub queue_capacity: usize,
     /// What happens when it is full.
     pub overflow: Overflow,
+    /// Queue only messages whose payload starts with this type fingerprint (its 8 big-endian bytes, as LCM
+    /// encodes them); the others are counted in [`Subscription::rejected`] and never take a slot, so a
+    /// typed subscriber's queue cannot be filled by another type's messages or by bytes too short to be
+    /// one. `None`: every message on the channel is queued.
+    pub fingerprint: Option<u64>,
 }
 
 impl Default for SubscribeOptions {
@@ -36,6 +41,7 @@ impl Default for SubscribeOptions {
         Self {
             queue_capacity: 30,
             overflow: Overflow::DropOldest,
+            fingerprint: None,
         }
     }
 }
@@ -88,6 +94,8 @@ struct SubShared {
     not_full: Condvar,
     dropped: AtomicU64,
     delivered: AtomicU64,
+    /// Messages refused for a fingerprint other than [`SubscribeOptions::fingerprint`].
+    rejected: AtomicU64,
     closed: AtomicBool,
 }
 
@@ -138,6 +146,7 @@ impl Dispatcher {
             not_full: Condvar::new(),
             dropped: AtomicU64::new(0),
             delivered: AtomicU64::new(0),
+            rejected: AtomicU64::new(0),
             closed: AtomicBool::new(false),
         });
         let mut subs = self.subscriptions.write().unwrap_or_else(PoisonError::into_inner);
@@ -177,6 +186,12 @@ impl Dispatcher {
     }
 
     fn deliver(&self, sub: &SubShared, message: &ReceivedMessage, wait_for_room: bool) -> bool {
+        if let Some(fingerprint) = sub.options.fingerprint
+            && message.payload.get(..8) != Some(&fingerprint.to_be_bytes()[..])
+        {
+            sub.rejected.fetch_add(1, Ordering::Relaxed);
+            return false;
+        }
         let mut queue = lock(&sub.queue);
         while wait_for_room && queue.messages.len() >= sub.options.queue_capacity {
             if sub.closed.load(Ordering::Relaxed) || self.stopping.load(Ordering::Relaxed) {
@@ -274,6 +289,11 @@ impl Subscription {
     /// Messages dropped from this queue because it was full.
     pub fn dropped(&self) -> u64 {
         self.shared.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Messages refused before queueing for a fingerprint other than [`SubscribeOptions::fingerprint`].
+    pub fn rejected(&self) -> u64 {
+        self.shared.rejected.load(Ordering::Relaxed)
     }
 
     /// Messages put into this queue.
@@ -378,6 +398,7 @@ mod tests {
                 SubscribeOptions {
                     queue_capacity: 2,
                     overflow: Overflow::DropOldest,
+                    fingerprint: None,
                 },
             )
             .unwrap();
@@ -387,6 +408,7 @@ mod tests {
                 SubscribeOptions {
                     queue_capacity: 2,
                     overflow: Overflow::DropNewest,
+                    fingerprint: None,
                 },
             )
             .unwrap();
@@ -397,6 +419,44 @@ mod tests {
         assert_eq!((first(&oldest), first(&oldest)), (3, 4));
         assert_eq!((first(&newest), first(&newest)), (0, 1));
         assert_eq!((oldest.dropped(), newest.dropped(), d.queue_drops()), (3, 3, 6));
+    }
+
+    #[test]
+    fn messages_of_another_type_never_take_a_typed_subscriptions_slot() {
+        let d = Arc::new(Dispatcher::default());
+        let fingerprint = 0x0123_4567_89ab_cdef_u64;
+        let typed = d
+            .subscribe(
+                "C",
+                SubscribeOptions {
+                    queue_capacity: 2,
+                    fingerprint: Some(fingerprint),
+                    ..SubscribeOptions::default()
+                },
+            )
+            .unwrap();
+        let raw = d.subscribe("C", SubscribeOptions::default()).unwrap();
+        let with = |head: &[u8], tag: u8| ReceivedMessage {
+            channel: "C".into(),
+            payload: [head, &[tag]].concat().into(),
+            recv_time_us: 0,
+        };
+        d.dispatch(&with(&fingerprint.to_be_bytes(), 1), false);
+        for _ in 0..100 {
+            d.dispatch(&with(&[0xde, 0xad], 0), false);
+            d.dispatch(&with(&(fingerprint + 1).to_be_bytes(), 0), false);
+        }
+        d.dispatch(&with(&fingerprint.to_be_bytes(), 2), false);
+        let tags: Vec<u8> = std::iter::from_fn(|| typed.try_recv().ok())
+            .map(|m| m.payload[8])
+            .collect();
+        assert_eq!(tags, [1, 2], "both real messages kept");
+        assert_eq!((typed.rejected(), typed.dropped()), (200, 0));
+        assert_eq!(
+            (raw.rejected(), raw.delivered()),
+            (0, 202),
+            "an untyped subscriber sees everything"
+        );
     }
 
     #[test]

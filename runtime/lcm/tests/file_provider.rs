@@ -39,6 +39,7 @@ fn replay_is_ordered_and_lossless_into_a_tiny_queue() {
             SubscribeOptions {
                 queue_capacity: 1,
                 overflow: Overflow::DropNewest,
+                fingerprint: None,
             },
         )
         .unwrap();
@@ -97,6 +98,7 @@ fn dropping_during_a_blocked_replay_returns() {
             SubscribeOptions {
                 queue_capacity: 1,
                 overflow: Overflow::DropOldest,
+                fingerprint: None,
             },
         )
         .unwrap();

@@ -45,11 +45,19 @@ pub(crate) struct LcmReceiver {
 }
 
 impl LcmReceiver {
-    pub(crate) fn new(lcm: &Lcm, binding: &LcmBinding, queue_depth: usize) -> Result<Self, PortError> {
+    /// A subscription to `binding`'s channel that queues only messages of the type whose fingerprint is
+    /// `fingerprint` (others are counted, never queued: they cannot push real messages out).
+    pub(crate) fn new(
+        lcm: &Lcm,
+        binding: &LcmBinding,
+        queue_depth: usize,
+        fingerprint: u64,
+    ) -> Result<Self, PortError> {
         // The channel is a name, not a pattern: escape it so `LOOKAROUND.RGBD` matches only itself.
         let pattern = regex::escape(&binding.channel);
         let options = SubscribeOptions {
             queue_capacity: queue_depth,
+            fingerprint: Some(fingerprint),
             ..SubscribeOptions::default()
         };
         let subscription = lcm
@@ -74,5 +82,9 @@ impl ByteReceiver for LcmReceiver {
                 target: self.channel.clone(),
             }),
         }
+    }
+
+    fn rejected(&self) -> u64 {
+        self.subscription.rejected()
     }
 }

@@ -139,6 +139,11 @@ pub trait ByteSender: Send + std::fmt::Debug {
 pub trait ByteReceiver: Send + std::fmt::Debug {
     /// Waits up to `timeout` for one message and lends its bytes to `f`; `Ok(false)` if none came.
     fn recv_with(&mut self, timeout: Duration, f: &mut dyn FnMut(&[u8])) -> Result<bool, PortError>;
+
+    /// Messages the carrier refused before queueing them because they were not of the port's type.
+    fn rejected(&self) -> u64 {
+        0
+    }
 }
 
 /// What a port has seen.
@@ -146,7 +151,8 @@ pub trait ByteReceiver: Send + std::fmt::Debug {
 pub struct PortStats {
     /// Messages sent or received and decoded.
     pub messages: u64,
-    /// Received messages that did not decode as the port's type (wrong fingerprint, truncated...).
+    /// Received messages that did not decode as the port's type (wrong fingerprint, truncated...), those
+    /// the carrier refused before queueing for a wrong fingerprint included.
     pub decode_errors: u64,
 }
 
@@ -254,7 +260,10 @@ impl<T: Message> InputPort<T> {
     }
 
     pub fn stats(&self) -> PortStats {
-        self.stats
+        PortStats {
+            decode_errors: self.stats.decode_errors + self.carrier.rejected(),
+            ..self.stats
+        }
     }
 
     /// The most recent decode error, for the status report.
@@ -333,7 +342,12 @@ impl Ports {
         expect_direction(&name, Direction::Input)?;
         let carrier: Box<dyn ByteReceiver> = match binding {
             Binding::Iceoryx2(b) => Box::new(self.shm()?.receiver(b)?),
-            Binding::Lcm(b) => Box::new(lcm::LcmReceiver::new(self.lcm(&name)?, b, b.queue_depth)?),
+            Binding::Lcm(b) => Box::new(lcm::LcmReceiver::new(
+                self.lcm(&name)?,
+                b,
+                b.queue_depth,
+                T::FINGERPRINT,
+            )?),
         };
         InputPort::new(name, carrier)
     }
