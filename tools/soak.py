@@ -24,6 +24,7 @@ import argparse
 import json
 import os
 import random
+import re
 import select
 import signal
 import socket
@@ -114,13 +115,19 @@ class Watch:
         self.thread.join()
 
 
+CAUSES = (
+    "storage stale_rgbd stale_odometry stale_detections publisher_conflict replan_failing stuck frame_drops "
+    "transport_errors overload odometry_drops time_jump send_errors"
+).split()
+CAUSE_RE = re.compile(r"(?:^|; )(" + "|".join(CAUSES) + r"): ")
+
+
 def causes(statuses):
-    """The health causes seen (the names before ':' in each part of `health_detail`), with STATUS counts."""
+    """The health causes seen (health.rs names them in `health_detail`), with STATUS counts."""
     seen = {}
     for _, health, detail, _ in statuses:
         if health != 0:
-            for part in detail.split("; "):
-                key = part.split(": ", 1)[0]
+            for key in set(CAUSE_RE.findall(detail)):
                 seen[key] = seen.get(key, 0) + 1
     return seen
 

@@ -193,8 +193,33 @@ fn a_failed_replan_is_counted_and_retried_one_step_later() {
             .contains("no reachable frontier")
     );
     assert!(!nav.wants_replan(&view), "not before the robot moved a step");
+    assert!(nav.replan_error().is_some(), "failing while no replan succeeded");
     nav.count_steps(&view, &at(start, 10f64.to_radians()));
     assert!(nav.wants_replan(&view), "one step later");
+    let ok = nav.replan(&view, |_, _, p, _| Ok(p.position()));
+    assert!(matches!(ok, Some(Ok(_))));
+    assert!(nav.replan_error().is_none(), "a replan succeeded");
+    assert!(nav.since_replan().is_some());
+}
+
+#[test]
+fn a_pose_that_teleports_after_forget_pose_is_not_motion() {
+    let world = World::home(2);
+    let view = world.view();
+    let config = DaemonConfig::default();
+    let start = world.clear_spot();
+    let far = Point2::new(start.x_m + 6.0, start.y_m);
+    let mut nav = Navigator::new(&config, &view);
+    nav.count_steps(&view, &at(start, 0.0));
+    // Without a word, a 6 m jump is 24 steps of motion.
+    nav.count_steps(&view, &at(far, 0.0));
+    assert_eq!(nav.counters.steps, 24);
+    // After an odometry history reset (the daemon calls forget_pose), the jump back is not.
+    nav.forget_pose();
+    nav.count_steps(&view, &at(start, 0.0));
+    assert_eq!(nav.counters.steps, 24);
+    nav.count_steps(&view, &at(Point2::new(start.x_m + 0.25, start.y_m), 0.0));
+    assert_eq!(nav.counters.steps, 25, "motion after it counts again");
 }
 
 /// The goal `kind` (configured by `config`) chooses from `start` in home `seed`, and whether it was timed.
