@@ -57,6 +57,7 @@ impl Config {
         let config: Self = toml::from_str(text)?;
         config.map.validate().context("in [map]")?;
         config.daemon.validate().context("in [daemon]")?;
+        config.ports.validate().context("in [ports]")?;
         config.sim.validate().context("in [sim]")?;
         if let Some(queue) = &config.queue {
             queue.validate().context("in [queue]")?;

@@ -5,7 +5,9 @@ mod commands;
 mod config_file;
 mod logging;
 
-use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 use commands::{demo, mapping, queue_files, reconcile, replay, run, serve_gym, simulate, spying, types};
 
@@ -41,9 +43,21 @@ enum Command {
     Gym(serve_gym::Args),
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> ExitCode {
     logging::init();
-    match Cli::parse().command {
+    quiet_on_broken_pipe();
+    // `--steps -1` reaches the value's own parser (and its message) instead of "unexpected argument '-1'".
+    let command = Cli::command().mut_subcommands(|sub| {
+        sub.mut_args(|arg| {
+            let takes_value = arg.get_action().takes_values();
+            arg.allow_negative_numbers(takes_value)
+        })
+    });
+    let cli = match Cli::from_arg_matches(&command.get_matches()) {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
+    };
+    let result = match cli.command {
         Command::Demo(args) => demo::run(&args),
         Command::Run(args) => run::run(&args),
         Command::Types(args) => types::run(&args),
@@ -54,5 +68,54 @@ fn main() -> anyhow::Result<()> {
         Command::Sim(args) => simulate::run(&args),
         Command::Map(args) => mapping::run(&args),
         Command::Gym(args) => serve_gym::run(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        // `lookaround spy --json | head`: the reader left; that is the end, not an error.
+        Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{}", report(&e));
+            ExitCode::FAILURE
+        }
     }
+}
+
+/// An error for a person: the message, then each cause not already said in the line before (a context
+/// that quotes its source is not followed by the source again). No backtrace: this is not a crash.
+fn report(e: &anyhow::Error) -> String {
+    let mut out = format!("error: {e}");
+    let mut said = e.to_string();
+    for cause in e.chain().skip(1) {
+        let text = cause.to_string();
+        if !said.contains(&text) {
+            out.push_str(&format!("\n  because: {text}"));
+        }
+        said = text;
+    }
+    out
+}
+
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
+/// `println!` panics when stdout is a closed pipe (`lookaround queue list | head -1`); that exit is quiet
+/// and successful. Every other panic keeps the default report.
+fn quiet_on_broken_pipe() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let message = info
+            .payload()
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| info.payload().downcast_ref::<&str>().copied())
+            .unwrap_or("");
+        if message.contains("failed printing to stdout") && message.contains("Broken pipe") {
+            std::process::exit(0);
+        }
+        default(info);
+    }));
 }

@@ -128,6 +128,20 @@ impl OnnxPolicy {
             path: path.to_owned(),
             message: format!("{e:#}"),
         };
+        if !path.is_file() {
+            let message = match (path.is_relative(), std::env::current_dir()) {
+                (true, Ok(cwd)) => format!(
+                    "no such file (a relative path is taken from the working directory, {}; give an absolute \
+                     [daemon] model_path, or run from the directory it is relative to)",
+                    cwd.display()
+                ),
+                _ => "no such file".to_owned(),
+            };
+            return Err(PolicyError::Load {
+                path: path.to_owned(),
+                message,
+            });
+        }
         let model = onnx().model_for_path(path).map_err(load_err)?;
         let typed = model.into_typed().map_err(load_err)?;
         let logit_std_output = check_interface(&typed, path, k)?;

@@ -16,7 +16,7 @@ use crate::config_file::Config;
 /// Arguments of `lookaround map`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Where frames come from: `file:///path.lcmlog?speed=0` (a log, as fast as possible) or `udpm://...`
+    /// Where frames come from: a log (a plain path, or `file:///path.lcmlog?speed=0`: as fast as possible) or `udpm://...`
     /// (live, until --seconds or Ctrl-C).
     #[arg(long)]
     input: String,
@@ -27,14 +27,14 @@ pub struct Args {
     #[arg(long)]
     config: Option<PathBuf>,
     /// Stop after this many seconds (live input).
-    #[arg(long)]
+    #[arg(long, value_parser = super::non_negative)]
     seconds: Option<f64>,
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let config = Config::load_or_default(args.config.as_deref())?;
     let lcm = Arc::new(
-        lookaround_lcm::Lcm::new(&args.input)
+        lookaround_lcm::Lcm::new(&super::lcm_url(&args.input))
             .with_context(|| format!("cannot open --input {:?}", args.input))?,
     );
     let mut ports = Ports::with_lcm(lcm);

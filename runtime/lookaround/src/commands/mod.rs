@@ -11,3 +11,25 @@ pub mod serve_gym;
 pub mod simulate;
 pub mod spying;
 pub mod types;
+
+/// A command-line number that must be finite and at least 0 (seconds, rates, speeds), for clap's
+/// `value_parser`: `--seconds -1` is refused with the value and what was expected.
+pub fn non_negative(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        Ok(v) => Err(format!("{v} is not a finite number >= 0")),
+        Err(_) => Err(format!("{text:?} is not a number")),
+    }
+}
+
+/// An LCM URL as typed: a path to an existing file (no `provider://`) means that log read as fast as
+/// possible (`file:///abs/path?speed=0`), as `lookaround replay` takes plain paths; anything else is passed
+/// on as the URL it is.
+pub fn lcm_url(text: &str) -> String {
+    let path = std::path::Path::new(text);
+    if !text.contains("://") && path.is_file() {
+        let absolute = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+        return format!("file://{}?speed=0", absolute.display());
+    }
+    text.to_owned()
+}

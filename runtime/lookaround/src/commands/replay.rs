@@ -27,7 +27,7 @@ pub struct Args {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Playback speed: 1 as recorded, 2 twice as fast, 0 as fast as possible.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = super::non_negative)]
     pub speed: f64,
     /// Only channels matching this regular expression (whole name), e.g. `LOOKAROUND_(RGBD|ODOM|DETECTIONS)`.
     #[arg(long)]
@@ -69,7 +69,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .as_deref()
         .map(|re| regex::Regex::new(&format!("^(?:{re})$")).with_context(|| format!("--channels {re:?}")))
         .transpose()?;
-    let wanted = |channel: &str| filter.as_ref().is_none_or(|re| re.is_match(channel));
+    // The input's channel names (a bounded few), to say what a filter that matched nothing could have matched.
+    let seen = std::cell::RefCell::new(std::collections::BTreeSet::<String>::new());
+    let wanted = |channel: &str| {
+        let mut seen = seen.borrow_mut();
+        if seen.len() < 64 && !seen.contains(channel) {
+            seen.insert(channel.to_owned());
+        }
+        filter.as_ref().is_none_or(|re| re.is_match(channel))
+    };
     let mut clock = Clock {
         speed: args.speed,
         start: None,
@@ -140,6 +148,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         tracing::info!(
             "replay: {published} messages of {} published on {url:?}",
             first.display()
+        );
+    }
+    if let (Some(re), 0, 0) = (&args.channels, published, failed) {
+        let seen = seen.borrow();
+        let names: Vec<String> = seen.iter().map(|c| lookaround_spy::printable(c)).collect();
+        bail!(
+            "--channels {re:?} matched none of the input's channels ({}); nothing was published",
+            if names.is_empty() {
+                "it has none".to_owned()
+            } else {
+                names.join(", ")
+            }
         );
     }
     if failed > 0 {

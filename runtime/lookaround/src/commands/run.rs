@@ -25,10 +25,10 @@ pub struct Args {
     #[arg(long)]
     pub policy: Option<PolicyKind>,
     /// Stop after this many seconds (default: until SIGINT or SIGTERM, or until a replayed log ends).
-    #[arg(long)]
+    #[arg(long, value_parser = super::non_negative)]
     pub seconds: Option<f64>,
     /// Seconds between the one-line health reports on stderr (0: none).
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, value_parser = super::non_negative)]
     pub log_period_s: f64,
 }
 

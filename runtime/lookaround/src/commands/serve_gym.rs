@@ -9,6 +9,7 @@
 
 use std::path::PathBuf;
 
+use anyhow::bail;
 use lookaround_daemon::PolicyKind;
 use lookaround_gym::{Gym, RewardKind, Sections};
 
@@ -46,6 +47,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let mut config = Config::load_or_default(args.config.as_deref())?;
     if let (Some(path), Some(out)) = (&args.draw_trajectories, &args.out) {
         return Ok(lookaround_gym::draw::draw_file(&config.sim.scene, path, out)?);
+    }
+    if std::io::IsTerminal::is_terminal(&std::io::stdout()) {
+        bail!(
+            "lookaround gym speaks a binary protocol on stdin and stdout, and stdout is a terminal; it is driven \
+             by the Python side (lookaround-train, lookaround_models.gym_env) or a pipe"
+        );
     }
     if let Some(path) = &args.model_path {
         config.daemon.model_path.clone_from(path);

@@ -34,7 +34,7 @@ pub struct Args {
     #[arg(long, default_value = "goals")]
     pub walk: Walk,
     /// Steps per second of wall time; 0 runs as fast as it can.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, value_parser = super::non_negative)]
     pub rate_hz: f64,
     /// Seed of the random walk.
     #[arg(long, default_value_t = 0)]

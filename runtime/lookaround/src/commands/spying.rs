@@ -10,7 +10,7 @@ use lookaround_spy::Spy;
 /// Arguments of `lookaround spy`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// LCM URL to listen on: `udpm://...` (live) or `file:///path.lcmlog?speed=0` (a log). Empty means
+    /// LCM URL to listen on: `udpm://...` (live), `file:///path.lcmlog?speed=0` or a plain path (a log). Empty means
     /// `LCM_DEFAULT_URL`, then LCM's default.
     #[arg(long, default_value = "", env = "LOOKAROUND_LCM_URL")]
     url: String,
@@ -24,12 +24,13 @@ pub struct Args {
     #[arg(long)]
     count: Option<u64>,
     /// Stop after this many seconds.
-    #[arg(long)]
+    #[arg(long, value_parser = super::non_negative)]
     seconds: Option<f64>,
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let lcm = Lcm::new(&args.url).with_context(|| format!("cannot open LCM URL {:?}", args.url))?;
+    let url = super::lcm_url(&args.url);
+    let lcm = Lcm::new(&url).with_context(|| format!("cannot open LCM URL {url:?}"))?;
     let subscription = lcm
         .subscribe(&args.channel)
         .with_context(|| format!("bad --channel pattern {:?}", args.channel))?;
@@ -80,6 +81,14 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if !args.json {
         // The rates stay those of the last whole interval.
         print_table(&mut out, &spy, &lcm, &label, started)?;
+    }
+    if seen == 0 && args.channel != ".*" {
+        eprintln!(
+            "spy: no message on a channel matching --channel {:?} in {:.0} s ({} datagrams on {label} in all)",
+            args.channel,
+            started.elapsed().as_secs_f64(),
+            lcm.stats().datagrams_received
+        );
     }
     Ok(())
 }
