@@ -71,6 +71,8 @@ if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
     "$venv/bin/uv" pip install --quiet --python "$venv/bin/python" --no-deps -e "$root/models"
     echo "$want" >"$stamp"
 fi
+# The jar of our LCM types (and the RGB-D plugin) for the real lcm-spy; rebuilt only when a source changed.
+"$root/tools/lcm-spy" --build-only >/dev/null
 fi # only_network
 
 # --- Loopback multicast ---------------------------------------------------------------------------
@@ -95,6 +97,17 @@ have_rmem="$(sysctl -n net.core.rmem_max)"
 if [ "$have_rmem" -lt "$want_rmem" ]; then
     is_root || die "net.core.rmem_max is $have_rmem, need $want_rmem (run: sudo sysctl -w net.core.rmem_max=$want_rmem)"
     sysctl -qw net.core.rmem_max="$want_rmem"
+fi
+# lcm-spy (and any lcm.jar subscriber) cannot set its receive buffer and keeps net.core.rmem_default: raised so
+# the real lcm-spy loses no 640x480 frame (tools/lcm-spy warns when it is lower). System-wide: every socket's
+# default, a cost in memory only while a buffer is full.
+want_default=8388608
+if [ "$(sysctl -n net.core.rmem_default)" -lt "$want_default" ]; then
+    if is_root; then
+        sysctl -qw net.core.rmem_default="$want_default"
+    else
+        say "note: net.core.rmem_default is below $want_default; lcm-spy will drop RGB-D frames (sudo sysctl -w net.core.rmem_default=$want_default)"
+    fi
 fi
 if $only_network; then
     say "ok: loopback multicast, rmem_max $(sysctl -n net.core.rmem_max)"

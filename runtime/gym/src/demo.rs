@@ -68,7 +68,10 @@ fn open_carrier(carrier: Carrier) -> Result<(Arc<Lcm>, Arc<Lcm>, String), GymErr
         Ok((
             sim,
             daemon,
-            format!("LCM over loopback multicast ({DEMO_URL}); watch it with `lcm-spy`"),
+            format!(
+                "LCM over loopback multicast ({DEMO_URL}); watch it with `tools/lcm-spy --lcm-url='{}'`",
+                DEMO_URL.split('&').next().unwrap_or(DEMO_URL)
+            ),
         ))
     };
     let memq = |why: &str| -> Result<(Arc<Lcm>, Arc<Lcm>, String), GymError> {
