@@ -238,6 +238,8 @@ pub trait Field: Sized {
     const MIN_BYTES: usize;
     /// The size every value takes on the wire, for types where it is fixed.
     const FIXED_BYTES: Option<usize> = None;
+    /// Whether this is an LCM struct (its arrays show in JSON up to [`JsonStyle::max_struct_array`]).
+    const IS_STRUCT: bool = false;
 
     /// The value a new message starts with: zero, empty, or all elements defaulted.
     fn default_value() -> Self;
@@ -304,22 +306,28 @@ pub trait Field: Sized {
 /// How [`Field::to_json_with`] writes a value.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct JsonStyle {
-    /// Arrays up to this many elements appear as their values; longer ones as length and checksum.
+    /// Arrays of numbers, bytes and strings up to this many elements appear as their values; longer ones
+    /// as length and checksum.
     pub max_array: usize,
+    /// The same for arrays of structs (STATUS's counters, DISAGREEMENT's objects: what a person reads).
+    pub max_struct_array: usize,
     /// `float`s as the exact value of the `f32` (0.1f32 is 0.10000000149011612) rather than its shortest
     /// decimal form (0.1), so that a reader that rounds to `f32` gets the same bits back.
     pub exact_floats: bool,
 }
 
 impl JsonStyle {
-    /// `lookaround spy --json`: arrays of up to 16 elements, shortest decimal floats.
+    /// `lookaround spy --json`: arrays of up to 16 numbers and of up to 1,024 structs, shortest decimal
+    /// floats.
     pub const SPY: JsonStyle = JsonStyle {
         max_array: 16,
+        max_struct_array: 1024,
         exact_floats: false,
     };
     /// Everything, exactly: for tests that rebuild a message from its JSON.
     pub const FULL: JsonStyle = JsonStyle {
         max_array: usize::MAX,
+        max_struct_array: usize::MAX,
         exact_floats: true,
     };
 }
@@ -461,7 +469,12 @@ impl Field for String {
 }
 
 fn array_json<T: Field>(values: &[T], style: &JsonStyle) -> Value {
-    if values.len() <= style.max_array {
+    let limit = if T::IS_STRUCT {
+        style.max_struct_array
+    } else {
+        style.max_array
+    };
+    if values.len() <= limit {
         Value::Array(values.iter().map(|v| v.to_json_with(style)).collect())
     } else {
         let mut bytes = Vec::new();

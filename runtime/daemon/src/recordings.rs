@@ -269,6 +269,7 @@ pub fn verify_file(path: &Path, limit: usize) -> Result<Verdict, RecordingsError
 /// Everything exported: arrays whole, floats in shortest form.
 const EXPORT_JSON: JsonStyle = JsonStyle {
     max_array: usize::MAX,
+    max_struct_array: usize::MAX,
     exact_floats: false,
 };
 

@@ -56,6 +56,8 @@ pub struct ChannelStats {
     /// Messages per second over the last interval between two [`Spy::tick`] calls.
     pub rate_hz: f64,
     pub last_recv_us: i64,
+    /// Receive (or, from a log, recording) time of the first message.
+    pub first_recv_us: i64,
     messages_at_tick: u64,
 }
 
@@ -83,6 +85,9 @@ impl Spy {
             return;
         }
         let stats = self.channels.entry(channel.to_owned()).or_default();
+        if stats.messages == 0 {
+            stats.first_recv_us = recv_time_us;
+        }
         stats.messages += 1;
         stats.bytes += payload.len() as u64;
         stats.last_recv_us = recv_time_us;
@@ -110,6 +115,19 @@ impl Spy {
             stats.messages_at_tick = stats.messages;
         }
         self.last_tick_us = Some(now_us);
+    }
+
+    /// Sets each channel's rate from its messages' own times (first to last), for a log read faster than
+    /// it was recorded, where rates between wall-clock ticks mean nothing.
+    pub fn rates_over_recorded_time(&mut self) {
+        for stats in self.channels.values_mut() {
+            let span_s = (stats.last_recv_us - stats.first_recv_us) as f64 / 1e6;
+            stats.rate_hz = if stats.messages > 1 && span_s > 0.0 {
+                (stats.messages - 1) as f64 / span_s
+            } else {
+                0.0
+            };
+        }
     }
 
     pub fn channels(&self) -> impl Iterator<Item = (&str, &ChannelStats)> {
@@ -239,6 +257,39 @@ mod tests {
     }
 
     #[test]
+    fn status_counters_show_by_name_and_value_not_as_a_checksum() {
+        use lcm_types::lookaround::{Counter, Status};
+        let counters: Vec<Counter> = (0..30)
+            .map(|i| Counter {
+                name: format!("c{i}"),
+                value: i,
+            })
+            .collect();
+        let status = Status {
+            num_counters: 30,
+            counters,
+            ..Status::default()
+        };
+        let line = message_json("LOOKAROUND_STATUS", 0, &status.encode_to_vec());
+        let shown = line["msg"]["counters"]
+            .as_array()
+            .expect("an array, not {len, crc32}");
+        assert_eq!(shown.len(), 30);
+        assert_eq!(
+            (shown[29]["name"].as_str(), shown[29]["value"].as_i64()),
+            (Some("c29"), Some(29))
+        );
+        // Long arrays of numbers (pixels) still show as length and checksum.
+        let frame = examples::rgbd_frame(8, 8, 1);
+        let line = message_json("LOOKAROUND_RGBD", 0, &frame.encode_to_vec());
+        assert!(
+            line["msg"]["color_rgb8"]["crc32"].is_string(),
+            "{}",
+            line["msg"]["color_rgb8"]
+        );
+    }
+
+    #[test]
     fn control_characters_in_channel_names_reach_the_terminal_escaped() {
         let mut spy = Spy::new();
         spy.observe("EVIL\u{1b}[2J\u{1b}[H\n\u{7}", 0, b"x");
@@ -248,6 +299,18 @@ mod tests {
         assert!(table.contains("EVIL\\u{1b}[2J\\u{1b}[H\\u{a}\\u{7}"), "{table}");
         assert!(table.contains("CAFÉ"));
         assert_eq!(table.lines().count(), 3);
+    }
+
+    #[test]
+    fn a_log_read_at_once_has_the_rates_it_was_recorded_at() {
+        let mut spy = Spy::new();
+        let goal = Goal::default().encode_to_vec();
+        for k in 0..11 {
+            spy.observe("LOOKAROUND_GOAL", k * 100_000, &goal);
+        }
+        spy.rates_over_recorded_time();
+        let rate = spy.channels().next().unwrap().1.rate_hz;
+        assert!((rate - 10.0).abs() < 1e-9, "{rate}");
     }
 
     #[test]

@@ -409,6 +409,7 @@ impl Emitter<'_> {
             min.join(" + ")
         };
         self.line(ind + 1, &format!("const MIN_BYTES: usize = {min};"));
+        self.line(ind + 1, "const IS_STRUCT: bool = true;");
         self.line(ind + 1, "fn default_value() -> Self {");
         self.line(ind + 2, "Self::default()");
         self.line(ind + 1, "}");

@@ -79,7 +79,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
     }
     if !args.json {
-        // The rates stay those of the last whole interval.
+        if url.starts_with("file://") {
+            // A log is read faster than it was recorded: its rates are those of its own time stamps.
+            spy.rates_over_recorded_time();
+        }
+        // Live, the rates stay those of the last whole interval.
         print_table(&mut out, &spy, &lcm, &label, started)?;
     }
     if seen == 0 && args.channel != ".*" {
