@@ -170,6 +170,11 @@ def test_recorded_session_lists_verifies_and_exports(lookaround_bin, lcm_py_type
         assert rgb.tobytes() == frame.color_rgb8
         depth = np.asarray(Image.open(out / line["depth"])).astype("<u2")
         assert depth.tobytes() == frame.depth_z16
+        # The view for people: colour where there is depth, black where there is none.
+        view = np.asarray(Image.open(out / line["depth_view"]))
+        assert view.shape == (frame.height, frame.width, 3)
+        measured = depth != 0
+        assert np.all(view[~measured] == 0) and np.all(view[measured].max(axis=-1) > 0)
         assert line["odometry"]["stamp_ns"] == frame.stamp_ns
         assert line["detections"] is None or line["detections"]["frame_sequence"] == frame.sequence
     assert sum(line["detections"] is not None for line in lines) > len(lines) / 2

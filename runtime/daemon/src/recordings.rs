@@ -1,7 +1,7 @@
 //! Reading back what [`crate::recorder`] wrote, for people and for the nightly job (`lookaround queue`):
 //! the sessions with their keyframe counts, sizes and time ranges; every file read through with its chunk
 //! CRCs and every message decoded with our types; one session's keyframes exported as PNG (colour RGB8,
-//! depth 16-bit in the camera's units) and JSON lines (poses, detections, map snapshots).
+//! depth 16-bit in the camera's units and a coloured view of it) and JSON lines (poses, detections, map snapshots).
 //!
 //! Not for: writing (the recorder) or the MCAP format itself (`lookaround_queue`).
 
@@ -313,7 +313,7 @@ impl Exporter {
         if not_empty {
             return Err(RecordingsError::NotEmpty { out: out.into() });
         }
-        for sub in ["rgb", "depth"] {
+        for sub in ["rgb", "depth", "depth_view"] {
             fs::create_dir_all(out.join(sub)).map_err(write_error(out))?;
         }
         let create = |name: &str| -> Result<BufWriter<fs::File>, RecordingsError> {
@@ -415,6 +415,14 @@ impl Exporter {
             png::BitDepth::Sixteen,
             &depth_be,
         )?;
+        let depth_view = format!("depth_view/{index:06}.png");
+        write_png(
+            &self.out.join(&depth_view),
+            size,
+            png::ColorType::Rgb,
+            png::BitDepth::Eight,
+            &depth_colours(&frame.depth_z16, frame.depth_scale_m),
+        )?;
         if let Some(d) = &pending.detections
             && d.frame_sequence != frame.sequence
         {
@@ -429,6 +437,7 @@ impl Exporter {
             "stamp_ns": frame.stamp_ns,
             "rgb": rgb,
             "depth": depth,
+            "depth_view": depth_view,
             "width": w,
             "height": h,
             "fx_px": frame.fx_px,
@@ -447,6 +456,39 @@ impl Exporter {
         Ok(())
     }
 }
+
+/// Depth for people: each z16 sample (little-endian, metres = value × `scale_m`) coloured from near (red,
+/// [`DEPTH_VIEW_NEAR_M`]) through yellow, green and cyan to far (blue, [`DEPTH_VIEW_FAR_M`]); no measurement
+/// is black. The 16-bit PNG beside it keeps the values; this one is for looking at.
+fn depth_colours(z16: &[u8], scale_m: f64) -> Vec<u8> {
+    const STOPS: [[f64; 3]; 5] = [
+        [230.0, 30.0, 30.0],
+        [240.0, 220.0, 40.0],
+        [40.0, 200.0, 60.0],
+        [40.0, 200.0, 230.0],
+        [40.0, 40.0, 200.0],
+    ];
+    let mut out = Vec::with_capacity(z16.len() / 2 * 3);
+    for p in z16.chunks_exact(2) {
+        let raw = u16::from_le_bytes([p[0], p[1]]);
+        if raw == 0 {
+            out.extend_from_slice(&[0, 0, 0]);
+            continue;
+        }
+        let m = f64::from(raw) * scale_m;
+        let t = ((m - DEPTH_VIEW_NEAR_M) / (DEPTH_VIEW_FAR_M - DEPTH_VIEW_NEAR_M)).clamp(0.0, 1.0) * 4.0;
+        let i = (t.floor() as usize).min(3);
+        let f = t - i as f64;
+        for (a, b) in STOPS[i].iter().zip(&STOPS[i + 1]) {
+            out.push((a + (b - a) * f).round() as u8);
+        }
+    }
+    out
+}
+
+/// The near and far ends of the depth view's colours, metres.
+pub const DEPTH_VIEW_NEAR_M: f64 = 0.3;
+pub const DEPTH_VIEW_FAR_M: f64 = 8.0;
 
 fn write_png(
     path: &Path,
@@ -509,4 +551,24 @@ pub fn export(session: &Session, limit: usize, out: &Path) -> Result<Exported, R
     let text = serde_json::to_vec_pretty(&summary).unwrap_or_default();
     fs::write(&path, text).map_err(write_error(&path))?;
     Ok(done)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_depth_view_colours_near_red_far_blue_and_nothing_black() {
+        let scale = 0.001;
+        let samples: Vec<u8> = [0u16, 300, 8000, 20_000]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let rgb = depth_colours(&samples, scale);
+        assert_eq!(rgb.len(), 12);
+        assert_eq!(&rgb[0..3], &[0, 0, 0], "no measurement");
+        assert_eq!(&rgb[3..6], &[230, 30, 30], "0.3 m: near");
+        assert_eq!(&rgb[6..9], &[40, 40, 200], "8 m: far");
+        assert_eq!(&rgb[9..12], &[40, 40, 200], "beyond far: far");
+    }
 }
