@@ -42,25 +42,8 @@ MAGIC_SHORT = 0x4C433032  # LC02
 MAGIC_LONG = 0x4C433033  # LC03
 
 SCALES = {
-    # min_delivery: frames received (or queued behind a busy loop) over frames sent during the flood. The
-    # small scale runs in CI on a loaded 2-core machine, where the flood's sender, the simulator and the
-    # daemon share the cores and the socket buffer can overflow for want of CPU, not by the flood's design.
-    "small": {
-        "datagrams": 20_000,
-        "rate": 4_000,
-        "outage_s": 3.0,
-        "kills": 3,
-        "kill_after_s": 2.5,
-        "min_delivery": 0.75,
-    },
-    "large": {
-        "datagrams": 1_000_000,
-        "rate": 20_000,
-        "outage_s": 15.0,
-        "kills": 10,
-        "kill_after_s": 4.0,
-        "min_delivery": 0.9,
-    },
+    "small": {"datagrams": 40_000, "rate": 8_000, "outage_s": 3.0, "kills": 3, "kill_after_s": 2.5},
+    "large": {"datagrams": 1_000_000, "rate": 20_000, "outage_s": 15.0, "kills": 10, "kill_after_s": 4.0},
 }
 
 CONFIG = """\
@@ -256,27 +239,29 @@ def fused_through(watch, seconds):
 def scenario_hostile(ctx):
     watch, scale = ctx["watch"], ctx["scale"]
     t0 = watch.mark()
-    frames_before = counter(watch, "frames_received")
-    odometry_before = counter(watch, "odometry_received")
-    queue_drops_before = counter(watch, "lcm_queue_drops")
-    fused_before = watch.last()[3].get("frames_synced", 0)
+    before = watch.last()[3]
+    frames_before = before.get("frames_received", 0)
+    odometry_before = before.get("odometry_received", 0)
+    queue_drops_before = before.get("lcm_queue_drops", 0)
+    fused_before = before.get("frames_synced", 0)
     sent, took = flood(ctx["port"], scale["datagrams"], scale["rate"], random.Random(17))
     time.sleep(1.0)
     during = watch.between(t0)
-    frames = counter(watch, "frames_received") - frames_before
-    fused = watch.last()[3].get("frames_synced", 0) - fused_before
-    recovered = watch.wait_ok(10)
-    total = sum(sent.values())
-    drops = counter(watch, "lcm_reassembly_drops") + counter(watch, "port_decode_errors")
+    after = watch.last()[3]  # one STATUS for every figure below
+    frames = after.get("frames_received", 0) - frames_before
+    fused = after.get("frames_synced", 0) - fused_before
     # What the robot sent, from its small odometry messages (one per frame), whatever rate it managed.
-    expected = counter(watch, "odometry_received") - odometry_before
+    expected = after.get("odometry_received", 0) - odometry_before
     # Frames that arrived whole but found the daemon's 2-deep RGB-D queue full (a loaded machine: the loop was
     # behind) are not the flood's doing; they are counted apart.
-    behind = counter(watch, "lcm_queue_drops") - queue_drops_before
+    behind = after.get("lcm_queue_drops", 0) - queue_drops_before
+    drops = after.get("lcm_reassembly_drops", 0) + after.get("port_decode_errors", 0)
+    recovered = watch.wait_ok(10)
+    total = sum(sent.values())
     held = (
         ctx["daemon"].poll() is None
         and expected >= 10
-        and frames + behind >= scale["min_delivery"] * expected
+        and frames + behind >= 0.9 * expected
         and fused >= 0.9 * frames
         and recovered is not None
     )
