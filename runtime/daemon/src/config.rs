@@ -198,29 +198,37 @@ impl PortsConfig {
     /// Checks every LCM binding against the wire's limits (a channel name LCM cannot send would otherwise
     /// pass the start and then publish nothing); the error names the key.
     pub fn validate(&self) -> Result<(), DaemonError> {
-        for (port, binding) in [
-            ("rgbd", &self.rgbd),
-            ("odometry", &self.odometry),
-            ("detections", &self.detections),
-            ("goal", &self.goal),
-            ("status", &self.status),
-            ("disagreement", &self.disagreement),
+        for (binding, channel_key, depth_key) in [
+            (&self.rgbd, "ports.rgbd.channel", "ports.rgbd.queue_depth"),
+            (
+                &self.odometry,
+                "ports.odometry.channel",
+                "ports.odometry.queue_depth",
+            ),
+            (
+                &self.detections,
+                "ports.detections.channel",
+                "ports.detections.queue_depth",
+            ),
+            (&self.goal, "ports.goal.channel", "ports.goal.queue_depth"),
+            (&self.status, "ports.status.channel", "ports.status.queue_depth"),
+            (
+                &self.disagreement,
+                "ports.disagreement.channel",
+                "ports.disagreement.queue_depth",
+            ),
         ] {
             let Binding::Lcm(b) = binding else { continue };
-            let key = |field: &str| -> &'static str {
-                // Twelve names, made once per bad file: leaking them keeps the error type's `&'static str`.
-                Box::leak(format!("ports.{port}.{field}").into_boxed_str())
-            };
             if lookaround_lcm::wire::check_channel(&b.channel).is_err() {
                 return Err(DaemonError::Config {
-                    key: key("channel"),
+                    key: channel_key,
                     value: format!("{:?} ({} bytes)", b.channel, b.channel.len()),
                     expected: "an LCM channel name of 1 to 63 bytes without NUL (LCM's limit)",
                 });
             }
             if b.queue_depth == 0 {
                 return Err(DaemonError::Config {
-                    key: key("queue_depth"),
+                    key: depth_key,
                     value: "0".into(),
                     expected: "at least 1 message",
                 });
