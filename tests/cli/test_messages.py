@@ -111,3 +111,29 @@ def test_the_gym_protocol_is_not_written_to_a_terminal(lookaround_bin):
         os.close(parent)
     assert gym.returncode == 1
     assert "binary protocol" in gym.stderr and "stdout is a terminal" in gym.stderr, gym.stderr
+
+
+def test_the_demo_talks_on_the_url_it_is_given(lookaround_bin, udpm_url, tmp_path):
+    import select
+
+    import lcm
+
+    lc = lcm.LCM(udpm_url)
+    got = []
+    lc.subscribe("LOOKAROUND_STATUS", lambda _c, data: got.append(data))
+    demo = subprocess.Popen(
+        [str(lookaround_bin), "demo", "--url", udpm_url, "--carrier", "udpm", "--steps", "40",
+         "--out-dir", str(tmp_path / "demo")],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    while demo.poll() is None:
+        if select.select([lc.fileno()], [], [], 0.1)[0]:
+            lc.handle()
+    out, err = demo.communicate()
+    assert demo.returncode == 0, err
+    assert udpm_url in out, out
+    assert got, "STATUS heard on the given URL"
+    bad = _run(lookaround_bin, "demo", "--url", "memq://", "--steps", 1, "--out-dir", tmp_path / "x")
+    assert bad.returncode == 1 and "needs a udpm:// URL" in bad.stderr, bad.stderr

@@ -60,17 +60,17 @@ fn multicast_works(url: &str) -> Result<(), String> {
 }
 
 /// The LCM instances of the simulator and the daemon, and what to tell the user.
-fn open_carrier(carrier: Carrier) -> Result<(Arc<Lcm>, Arc<Lcm>, String), GymError> {
+fn open_carrier(carrier: Carrier, url: &str) -> Result<(Arc<Lcm>, Arc<Lcm>, String), GymError> {
     let udpm = || -> Result<(Arc<Lcm>, Arc<Lcm>, String), GymError> {
         // Two instances, two sockets: the halves talk over the network stack as two processes would.
-        let sim = Arc::new(Lcm::new(DEMO_URL).map_err(lcm_error)?);
-        let daemon = Arc::new(Lcm::new(DEMO_URL).map_err(lcm_error)?);
+        let sim = Arc::new(Lcm::new(url).map_err(lcm_error)?);
+        let daemon = Arc::new(Lcm::new(url).map_err(lcm_error)?);
         Ok((
             sim,
             daemon,
             format!(
-                "LCM over loopback multicast ({DEMO_URL}); watch it with `tools/lcm-spy --lcm-url='{}'`",
-                DEMO_URL.split('&').next().unwrap_or(DEMO_URL)
+                "LCM over loopback multicast ({url}); watch it with `tools/lcm-spy --lcm-url='{}'`",
+                url.split('&').next().unwrap_or(url)
             ),
         ))
     };
@@ -84,7 +84,7 @@ fn open_carrier(carrier: Carrier) -> Result<(Arc<Lcm>, Arc<Lcm>, String), GymErr
     };
     match carrier {
         Carrier::Udpm => {
-            multicast_works(DEMO_URL).map_err(|e| {
+            multicast_works(url).map_err(|e| {
                 GymError::Carrier(format!(
                     "multicast on loopback does not work: {e}. As root: `ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo`, or use --carrier memq"
                 ))
@@ -92,7 +92,7 @@ fn open_carrier(carrier: Carrier) -> Result<(Arc<Lcm>, Arc<Lcm>, String), GymErr
             udpm()
         }
         Carrier::Memq => memq(""),
-        Carrier::Auto => match multicast_works(DEMO_URL) {
+        Carrier::Auto => match multicast_works(url) {
             Ok(()) => udpm(),
             Err(e) => memq(&format!(
                 " (multicast on loopback does not work here: {e}; `ip route add 224.0.0.0/4 dev lo` as root enables it)"
@@ -116,6 +116,9 @@ pub struct DemoSections {
     pub sim: SimConfig,
     /// `[queue]`: record keyframes as `lookaround run` does; `None`, no recording.
     pub queue: Option<QueueConfig>,
+    /// The LCM URL of the multicast carrier (`None`: [`DEMO_URL`]); a `udpm://` URL, for watching the demo
+    /// from another tool on a group and port of one's choosing.
+    pub url: Option<String>,
 }
 
 /// The simulated robot and the daemon in lockstep, talking over a real carrier.
@@ -155,7 +158,8 @@ impl Demo {
     /// creates `out_dir`.
     pub fn new(config: DemoSections, carrier: Carrier, out_dir: &Path) -> Result<Self, GymError> {
         let sim = Sim::new(config.sim.clone()).map_err(GymError::SimStart)?;
-        let (sim_lcm, daemon_lcm, carrier) = open_carrier(carrier)?;
+        let url = config.url.clone().unwrap_or_else(|| DEMO_URL.to_owned());
+        let (sim_lcm, daemon_lcm, carrier) = open_carrier(carrier, &url)?;
         let sim_ports =
             SimPorts::open(&mut Ports::with_lcm(sim_lcm), &config.ports).map_err(DaemonError::Port)?;
         let mut daemon_ports = Ports::with_lcm(daemon_lcm);

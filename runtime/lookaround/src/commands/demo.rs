@@ -37,6 +37,14 @@ pub struct Args {
     /// Keep keyframes in the frame queue under OUT_DIR/queue (MCAP), as `lookaround run` does with `[queue]`.
     #[arg(long)]
     pub record: bool,
+    /// The multicast carrier's LCM URL (default: the demo's own loopback group and port), e.g. to watch
+    /// with `tools/lcm-spy --lcm-url=...` on a port of your choosing. `memq://` is `--carrier memq`.
+    #[arg(long)]
+    pub url: Option<String>,
+    /// The ONNX policy for `--policy onnx`, overriding `[daemon] model_path` (relative to the working
+    /// directory).
+    #[arg(long)]
+    pub model_path: Option<PathBuf>,
     /// Write the simulator's ground truth of every step here (as `lookaround sim --truth-dir`): with
     /// `--record`, what `lookaround reconcile --truth-dir` scores the pseudo-labels against.
     #[arg(long)]
@@ -47,6 +55,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let mut config = Config::load_or_default(args.config.as_deref())?;
     if let Some(policy) = args.policy {
         config.daemon.policy = policy;
+    }
+    if let Some(path) = &args.model_path {
+        config.daemon.model_path.clone_from(path);
+    }
+    if let Some(url) = &args.url
+        && !url.starts_with("udpm://")
+    {
+        anyhow::bail!(
+            "--url {url:?}: the demo's multicast carrier needs a udpm:// URL (--carrier memq for memq://)"
+        );
     }
     config.sim.scene_seed = match args.scene_seed {
         Some(seed) => seed,
@@ -66,6 +84,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         daemon: config.daemon,
         sim: config.sim,
         queue: config.queue,
+        url: args.url.clone(),
     };
     let mut demo = Demo::new(sections, args.carrier, &args.out_dir)?;
     if let Some(dir) = &args.truth_dir {
