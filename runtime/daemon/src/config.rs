@@ -128,13 +128,7 @@ impl Default for DaemonConfig {
 impl DaemonConfig {
     /// Checks every value; the error names the key.
     pub fn validate(&self) -> Result<(), DaemonError> {
-        let bad = |key: &'static str, value: f64, expected: &'static str| {
-            Err(DaemonError::Config {
-                key,
-                value: value.to_string(),
-                expected,
-            })
-        };
+        let bad = crate::error::bad_number;
         if !(self.assume_free_radius_m.is_finite() && (0.0..=3.0).contains(&self.assume_free_radius_m)) {
             return bad(
                 "daemon.assume_free_radius_m",

@@ -117,8 +117,11 @@ impl Daemon {
             }
         }
         let now = Instant::now();
-        let tally = self.tally();
-        self.health.observe(now, tally);
+        // Steps change only when a frame is fused; otherwise the totals are read only when a sample is due.
+        if !fused.is_empty() || self.health.sample_due(now) {
+            let tally = self.tally();
+            self.health.observe(now, tally);
+        }
         if now >= self.next_status {
             self.next_status = now + Duration::from_secs_f64(self.config.status_period_s.max(0.05));
             let status = self.status();

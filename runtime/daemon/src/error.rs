@@ -3,6 +3,15 @@
 
 use std::path::PathBuf;
 
+/// `Err(DaemonError::Config)` for the number `value` of `key`, which should be `expected`.
+pub(crate) fn bad_number<T>(key: &'static str, value: f64, expected: &'static str) -> Result<T, DaemonError> {
+    Err(DaemonError::Config {
+        key,
+        value: value.to_string(),
+        expected,
+    })
+}
+
 /// An error of the daemon's library; the binary adds which file or flag it came from.
 #[derive(Debug, thiserror::Error)]
 pub enum DaemonError {

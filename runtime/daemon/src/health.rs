@@ -72,13 +72,7 @@ impl Default for HealthConfig {
 impl HealthConfig {
     /// Checks every value; the error names the key.
     pub fn validate(&self) -> Result<(), DaemonError> {
-        let bad = |key: &'static str, value: f64, expected: &'static str| {
-            Err(DaemonError::Config {
-                key,
-                value: value.to_string(),
-                expected,
-            })
-        };
+        let bad = crate::error::bad_number;
         for (key, v) in [
             ("daemon.health.stale_rgbd_s", self.stale_rgbd_s),
             ("daemon.health.stale_odometry_s", self.stale_odometry_s),
@@ -233,18 +227,21 @@ impl Health {
         Duration::from_secs_f64(self.config.window_s)
     }
 
-    /// Records the totals at `now` (cheap; call every loop turn: samples closer than the window's
-    /// resolution are not kept).
+    /// Whether [`Health::observe`] would keep a sample at `now` (the last is a window's resolution old).
+    pub fn sample_due(&self, now: Instant) -> bool {
+        let resolution = self.window() / SAMPLES_PER_WINDOW;
+        self.samples
+            .back()
+            .is_none_or(|(t, _)| now.saturating_duration_since(*t) >= resolution)
+    }
+
+    /// Records the totals at `now`: call when a sample is due ([`Health::sample_due`]) or the robot may
+    /// have stepped (a frame was fused); samples closer than the window's resolution are not kept.
     pub fn observe(&mut self, now: Instant, tally: Tally) {
         if tally.steps != self.last_step.1 {
             self.last_step = (now, tally.steps);
         }
-        let resolution = self.window() / SAMPLES_PER_WINDOW;
-        if self
-            .samples
-            .back()
-            .is_some_and(|(t, _)| now.saturating_duration_since(*t) < resolution)
-        {
+        if !self.sample_due(now) {
             return;
         }
         self.samples.push_back((now, tally));
