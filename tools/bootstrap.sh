@@ -26,6 +26,8 @@ command -v javac >/dev/null || need_pkgs+=(default-jdk-headless)
 command -v ip >/dev/null || need_pkgs+=(iproute2)
 command -v sysctl >/dev/null || need_pkgs+=(procps)
 command -v Xvfb >/dev/null || need_pkgs+=(xvfb)
+# mount: the reliability soak fills a small tmpfs it mounts (tests/service/test_soak.py, as root).
+command -v mount >/dev/null || need_pkgs+=(mount)
 # systemd-analyze: the unit tests verify config/systemd/ and rate its sandbox (no running systemd needed).
 command -v systemd-analyze >/dev/null || need_pkgs+=(systemd)
 # python3 and its venv module (Debian splits ensurepip into python3-venv).
