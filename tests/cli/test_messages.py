@@ -1,7 +1,8 @@
 """The command line never surprises: negative numbers reach their own check, errors are said once with no
 backtrace, a reader that leaves a pipe ends the command quietly, plain log paths work where a `file://` URL
 does, a filter that matches nothing says so, wire limits are checked when the file is read, a relative
-model path names the directory it is relative to, and the binary protocol is not written to a terminal."""
+model path names the directory it is relative to, the binary protocol is not written to a terminal, and
+`lookaround config` prints the shipped file and checks one."""
 
 import os
 import pty
@@ -137,3 +138,21 @@ def test_the_demo_talks_on_the_url_it_is_given(lookaround_bin, udpm_url, tmp_pat
     assert got, "STATUS heard on the given URL"
     bad = _run(lookaround_bin, "demo", "--url", "memq://", "--steps", 1, "--out-dir", tmp_path / "x")
     assert bad.returncode == 1 and "needs a udpm:// URL" in bad.stderr, bad.stderr
+
+
+def test_config_prints_the_shipped_file_and_checks_one(lookaround_bin, tmp_path):
+    import tomllib
+    from pathlib import Path
+
+    shipped = Path(__file__).resolve().parents[2] / "config" / "lookaround.toml"
+    printed = _run(lookaround_bin, "config")
+    assert printed.returncode == 0, printed.stderr
+    assert printed.stdout == shipped.read_text()
+    parsed = tomllib.loads(printed.stdout)  # a TOML reader other than ours takes it
+    assert parsed["daemon"]["replan_steps"] == 40 and "queue" not in parsed
+    good = _run(lookaround_bin, "config", "--check", shipped)
+    assert good.returncode == 0 and good.stdout.strip().endswith(": ok"), good.stderr
+    bad_file = tmp_path / "bad.toml"
+    bad_file.write_text("[map]\nvoxel_size_m = 0.0\n")
+    bad = _run(lookaround_bin, "config", "--check", bad_file)
+    assert bad.returncode == 1 and "voxel_size_m" in bad.stderr and bad.stdout == "", bad.stderr

@@ -95,30 +95,30 @@ pub struct StructureAppearance {
 
 /// The distribution appearances are drawn from. Two domains with different fields give a visible
 /// shift in colour, texture and lighting for the same geometry.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct AppearanceDomain {
     /// Name, for files and logs.
     pub name: String,
-    /// Mixed into every appearance draw, so domains differ even for the same scene seed.
+    /// Mixed into every appearance draw, so two domains differ even for the same scene seed.
     pub salt: u64,
-    /// Added to every class's typical hue (degrees).
+    /// Added to every class's typical hue, deg.
     pub hue_shift_deg: f64,
-    /// Spread of hue around the typical hue (degrees, uniform ±).
+    /// Spread of hue around the typical hue, deg (uniform +-).
     pub hue_spread_deg: f64,
-    /// Saturation range [lo, hi] for object main colours (0..1).
+    /// Saturation range [lo, hi] of object main colours, 0..1.
     pub saturation: [f64; 2],
-    /// Value (brightness) range [lo, hi] for object main colours (0..1).
+    /// Value (brightness) range [lo, hi] of object main colours, 0..1.
     pub value: [f64; 2],
     /// Relative weights of the patterns [plain, stripes, checker, speckle].
     pub pattern_weights: [f64; 4],
-    /// Pattern period range [lo, hi] (m).
+    /// Range [lo, hi] of the pattern period, m.
     pub pattern_scale_m: [f64; 2],
-    /// Wall colour value range [lo, hi] (0..1); walls are low-saturation.
+    /// Range [lo, hi] of the wall colour's value, 0..1 (walls are low-saturation).
     pub wall_value: [f64; 2],
-    /// Ambient light share of the shading (0..1); the rest is directional.
+    /// Share of ambient light in the shading, 0..1; the rest is directional.
     pub ambient: f64,
-    /// Direction towards the light in the world frame (need not be unit).
+    /// Direction towards the light, world frame (need not be unit).
     pub light_dir: [f64; 3],
 }
 

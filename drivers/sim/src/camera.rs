@@ -56,19 +56,18 @@ pub enum CameraPreset {
 }
 
 /// RealSense-like depth noise.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct DepthNoiseConfig {
-    /// Whether noise is applied at all.
+    /// Apply noise at all.
     pub enabled: bool,
-    /// Standard deviation grows with the square of depth: sigma = `sigma_per_m2` * z² (m⁻¹);
-    /// 0.005 gives the D455's 2 % at 4 m.
+    /// Standard deviation is sigma_per_m2 * z^2, 1/m, 0..=0.1; 0.005 gives the D455's 2 % at 4 m.
     pub sigma_per_m2: f64,
-    /// Probability that a pixel at a depth edge reads 0 (missing).
+    /// Probability that a pixel at a depth edge reads 0, 0..=1.
     pub edge_dropout: f64,
-    /// A pixel is at an edge when a 4-neighbour's depth differs by more than this share of its own.
+    /// A pixel is at an edge when a 4-neighbour's depth differs by more than this share of its own, 0..=1.
     pub edge_jump_ratio: f64,
-    /// Probability that any other pixel reads 0.
+    /// Probability that any other pixel reads 0, 0..=1.
     pub dropout: f64,
     /// Seed of the noise stream (mixed with the frame index).
     pub seed: u64,
@@ -90,28 +89,30 @@ impl Default for DepthNoiseConfig {
 /// The camera: image size, field of view, mounting and depth encoding. The camera is level
 /// (optical axis horizontal, looking along the robot's +x); this is what makes column ray casting
 /// exact (see `render`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct CameraConfig {
-    /// Image width (px), 8..=640.
+    /// Image width, px, 8..=640.
     pub width: u32,
-    /// Image height (px), 8..=480.
+    /// Image height, px, 8..=480.
     pub height: u32,
-    /// Horizontal field of view (degrees).
+    /// Horizontal field of view, deg, 20..=150.
     pub hfov_deg: f64,
-    /// Vertical field of view (degrees); `None` for square pixels (fy = fx).
+    /// Vertical field of view, deg, 15..=120. Absent (the default): square pixels, fy = fx. The RealSense
+    /// D455 on the R1 robot has 58.
+    #[schemars(example = 58.0)]
     pub vfov_deg: Option<f64>,
-    /// Height of the optical centre above the floor (m).
+    /// Height of the optical centre above the floor, m, 0.1..=2.2.
     pub height_m: f64,
-    /// Forward offset of the optical centre from the robot's centre (m).
+    /// Forward offset of the optical centre from the robot's centre, m, -0.5..=0.5.
     pub forward_offset_m: f64,
-    /// Depth unit of the z16 image (m per unit); RealSense uses 0.001.
+    /// Depth unit of the z16 image, m per unit, 0.0001..=0.01 (RealSense: 0.001).
     pub depth_scale_m: f64,
-    /// Nearer than this reads 0 (m).
+    /// Nearer than this reads 0 (no depth), m; >= 0.
     pub min_depth_m: f64,
-    /// Farther than this reads 0 (m).
+    /// Farther than this reads 0, m; above min_depth_m and at most depth_scale_m * 65535.
     pub max_depth_m: f64,
-    /// Depth noise.
+    /// RealSense-like depth noise.
     pub noise: DepthNoiseConfig,
 }
 

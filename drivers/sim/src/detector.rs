@@ -22,32 +22,32 @@ use crate::rng::{self, Rng};
 use crate::scene::Scene;
 
 /// The detector's parameters; every term is documented in the crate README.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct DetectorConfig {
     /// Seed of the per-object error model and of the per-frame noise.
     pub seed: u64,
-    /// Fewest visible pixels for an object to be considered, at 640×480 (scaled by image area).
+    /// Fewest visible pixels for an object to be considered, at 640 x 480 (scaled with image area).
     pub min_visible_px: u32,
-    /// Detections whose best class score is below this are not reported.
+    /// Detections whose best class score is below this are not reported, 0..<1.
     pub min_score: f32,
-    /// Distance at which the distance term starts (m).
+    /// Distance at which the distance term starts, m, >= 0.
     pub near_m: f64,
-    /// Distance at which the distance term saturates (m).
+    /// Distance at which the distance term saturates, m; near_m < far_m <= 50.
     pub far_m: f64,
     /// Weight of distance in the geometric difficulty.
     pub distance_weight: f64,
-    /// Weight of the occluded share (1 - visible / amodal pixels).
+    /// Weight of the occluded share (1 - visible / amodal pixels) in the geometric difficulty.
     pub occlusion_weight: f64,
-    /// Weight of the share of the projected box outside the image.
+    /// Weight of the share of the projected box outside the image in the geometric difficulty.
     pub truncation_weight: f64,
-    /// Weight of small pixel size.
+    /// Weight of small pixel size in the geometric difficulty.
     pub size_weight: f64,
-    /// Visible pixels (at 640×480) from which size stops mattering.
+    /// Visible pixels (at 640 x 480) from which size stops mattering, > 1.
     pub size_easy_px: f64,
-    /// Number of Fourier terms of the view-hardness function of azimuth.
+    /// Fourier terms of the view-hardness function of azimuth, 1..=8.
     pub view_harmonics: u32,
-    /// Mean share of the azimuth circle that is hard for an object (0..1).
+    /// Mean share of the azimuth circle that is hard for an object.
     pub hard_view_share: f64,
     /// Confusion share added by a fully hard view.
     pub view_confusion: f64,

@@ -23,16 +23,16 @@ pub enum Action {
 }
 
 /// Odometry drift: each action's measured increment is the true one perturbed.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct OdometryNoiseConfig {
-    /// Whether drift is applied.
+    /// Apply drift at all.
     pub enabled: bool,
-    /// Relative standard deviation of a measured forward distance (1).
+    /// Relative standard deviation of a measured forward distance, 0..=0.5.
     pub forward_scale_sigma: f64,
-    /// Heading error per metre driven, standard deviation (rad/m).
+    /// Heading error per metre driven, standard deviation, rad/m, 0..=0.5.
     pub yaw_sigma_per_m_rad: f64,
-    /// Heading error per turn action, standard deviation (rad).
+    /// Heading error per turn action, standard deviation, rad, 0..=0.5 (0.3 deg).
     pub yaw_sigma_per_turn_rad: f64,
     /// Seed of the drift stream.
     pub seed: u64,
@@ -51,16 +51,16 @@ impl Default for OdometryNoiseConfig {
 }
 
 /// The robot's motion.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct RobotConfig {
-    /// Forward step (m); the paper uses 0.25.
+    /// Forward step, m, 0.01..=1. Paper: 0.25.
     pub forward_step_m: f64,
-    /// Turn step (degrees); the paper uses 10.
+    /// Turn step, deg, 1..=90. Paper: 10.
     pub turn_step_deg: f64,
-    /// Collision radius (m).
+    /// Collision radius, m, 0.05..=0.5.
     pub radius_m: f64,
-    /// Odometry drift.
+    /// Odometry drift: each action's measured increment is the true one perturbed.
     pub odometry: OdometryNoiseConfig,
 }
 

@@ -12,20 +12,22 @@ use crate::robot::{Action, PathFollower, Robot, RobotConfig, StepOutcome};
 use crate::scene::{Scene, SceneConfig};
 
 /// Everything the simulator needs; loads from the `[sim]` table of the project's TOML.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimConfig {
-    /// Scene seed used by [`Sim::new`] (see [`crate::SceneSplit`] for the train/val/test ranges).
+    /// Scene seed. Splits: train 0..1000000, val 1000000..1100000, test 1100000..1200000. The demo sets it
+    /// from --test-scene or --scene-seed.
     pub scene_seed: u64,
-    /// Scene generation.
+    /// Procedural homes.
     pub scene: SceneConfig,
-    /// The camera.
+    /// The level pinhole RGB-D camera (the paper's simulator camera: 79 deg HFOV, 0.88 m high).
     pub camera: CameraConfig,
-    /// The robot.
+    /// The robot's discrete actions.
     pub robot: RobotConfig,
-    /// The synthetic detector.
+    /// The synthetic detector: Mask R-CNN-like outputs whose mistakes depend on the viewpoint. The model is
+    /// written out in drivers/sim/README.md. Weights, shares and sigmas below are all in 0..=1.
     pub detector: DetectorConfig,
-    /// Simulated time per action (ns), 1 ms ..= 10 s.
+    /// Simulated time per action, ns, 1_000_000..=10_000_000_000 (0.5 s).
     pub step_period_ns: u64,
 }
 

@@ -12,7 +12,7 @@ use crate::error::DaemonError;
 use crate::health::HealthConfig;
 
 /// Which policy chooses the long-term goals.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum PolicyKind {
@@ -36,13 +36,12 @@ impl PolicyKind {
 }
 
 /// How the network's goals are taken (`[daemon.onnx]`).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct OnnxConfig {
-    /// Draw each goal from the policy's Gaussian, as in training (PPO's policy is the Gaussian), instead of
-    /// taking its mean. The mean of an untrained or undecided policy is the window's middle, which with
-    /// `[map.topdown] window_follows_agent` is where the robot already is. Needs a model with the
-    /// `goal_logit_std` output.
+    /// true: draw each goal from the policy's Gaussian, as in training (needs a model with the goal_logit_std
+    /// output; every model of models/policies has it); false: take its mean. The mean of an untrained or
+    /// undecided policy is the window's middle, i.e. where the robot already is.
     pub sample: bool,
     /// Seed of the draws; the same seed and maps give the same goals.
     pub seed: u64,
@@ -58,46 +57,47 @@ impl Default for OnnxConfig {
 }
 
 /// `[daemon]`: when to replan, with what, and how often to report.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct DaemonConfig {
-    /// Which policy chooses goals.
+    /// Who chooses long-term goals: "onnx" (the network at model_path: Look Around or a learned baseline),
+    /// "random" (a random reachable goal: the paper's Random baseline) or "frontier" (Yamauchi 1997).
     pub policy: PolicyKind,
-    /// The ONNX policy network (for `policy = "onnx"`), relative to the working directory.
+    /// The ONNX policy network for policy = "onnx", relative to the working directory.
     pub model_path: PathBuf,
-    /// Ask the policy for a new goal after this many steps (paper: N_replanning = 40).
+    /// Steps between replans, >= 1. Paper: N_replanning = 40.
     pub replan_steps: u32,
-    /// Ask again after this many seconds without a replan while frames are fused, whether or not the
-    /// robot moved: a robot stuck short of its goal takes no steps and would otherwise wait forever.
-    /// Seconds; 0 = steps only.
+    /// Replan after this long without one while frames are fused, moving or not (a robot stuck short of its
+    /// goal takes no steps and would wait forever), s, >= 0; 0 = steps only.
     pub replan_idle_s: f64,
-    /// One step is this much travelled distance, metres (the paper's forward step: 0.25)...
+    /// A step is this much travelled distance, m, > 0. Paper: forward step 0.25.
     pub step_distance_m: f64,
-    /// ...or this much turning, degrees (the paper's turn: 10)...
+    /// ...or this much turning, deg, > 0. Paper: turn 10.
     pub step_turn_deg: f64,
-    /// ...or this much time, seconds (0 = steps are motion only).
+    /// ...or this much time, s; 0 = steps come from motion only.
     pub step_period_s: f64,
-    /// The goal counts as reached within this distance, metres.
+    /// The goal counts as reached within this distance, m, > 0.
     pub goal_reached_m: f64,
-    /// Side of the square of explored space around the robot the planner works in, metres.
+    /// Side of the square of explored space around the robot the planner works in, m, 2..=200.
     pub plan_window_m: f64,
-    /// The camera cannot see the floor close to the base (under 1.4 m for the paper's camera at 0.88 m),
-    /// so the planner takes unknown cells within this radius of where the robot has been as free; cells
-    /// seen occupied stay occupied. Metres; 0 turns it off.
+    /// The camera cannot see the floor close to the base (under 1.4 m for a camera at 0.88 m), so unknown
+    /// cells within this radius of where the robot has been are planned as free; cells seen occupied stay
+    /// occupied. m, 0..=3; 0 turns it off.
     pub assume_free_radius_m: f64,
-    /// STATUS period, seconds.
+    /// STATUS period, s, > 0.
     pub status_period_s: f64,
-    /// DISAGREEMENT period, seconds (H and M for people and plots).
+    /// DISAGREEMENT period, s, > 0.
     pub disagreement_period_s: f64,
     /// The visibility-graph planner.
     pub planner: PlannerConfig,
-    /// Frontier exploration (for `policy = "frontier"`).
+    /// Frontier exploration, for policy = "frontier".
     pub frontier: FrontierConfig,
-    /// Random goals (for `policy = "random"`).
+    /// Random goals, for policy = "random".
     pub random: RandomConfig,
-    /// How the network's goals are taken (for `policy = "onnx"`).
+    /// How the network's goals are taken (for policy = "onnx"). Restart to change.
     pub onnx: OnnxConfig,
-    /// When STATUS says degraded.
+    /// When STATUS says degraded (runtime/daemon/src/health.rs has the table of causes). Each rule is judged
+    /// afresh at every STATUS, so health returns to ok by itself once its cause clears.
     pub health: HealthConfig,
 }
 
@@ -177,14 +177,20 @@ impl DaemonConfig {
 
 /// `[ports.*]`: one binding per port of the daemon (and of the simulated robot, which binds the other
 /// end of the same ones); see `lookaround_ports::Binding`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct PortsConfig {
+    /// RGB-D frames in. Frames are large: keep the two freshest.
     pub rgbd: Binding,
+    /// Odometry in. Small and every sample matters for pose interpolation.
     pub odometry: Binding,
+    /// Detections (class scores, boxes, masks) in.
     pub detections: Binding,
+    /// Goals out (long-term goal and planned path).
     pub goal: Binding,
+    /// STATUS out: health, counters and stage latencies.
     pub status: Binding,
+    /// DISAGREEMENT out: the top-down maps H and M, for people and plots.
     pub disagreement: Binding,
 }
 

@@ -31,26 +31,25 @@ use serde::Deserialize;
 use crate::error::DaemonError;
 
 /// `[daemon.health]`: when STATUS says degraded.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct HealthConfig {
-    /// No RGB-D frame for this long is stale, seconds (0: not watched).
+    /// No RGB-D frame for this long is stale, s, >= 0; 0 = not watched.
     pub stale_rgbd_s: f64,
-    /// No odometry for this long is stale, seconds (0: not watched).
+    /// No odometry for this long is stale, s, >= 0; 0 = not watched.
     pub stale_odometry_s: f64,
-    /// No detections for this long is stale, seconds (0: not watched; set 0 on a robot without a detector
-    /// node, whose frames are fused depth-only).
+    /// No detections for this long is stale, s, >= 0; 0 = not watched (a robot without a detector node).
     pub stale_detections_s: f64,
-    /// The window the rate and fraction rules look back over, seconds.
+    /// The window the rate and fraction rules look back over, s, 1..=3600.
     pub window_s: f64,
-    /// Frames dropped or refused over the window, as a fraction of the frames received in it, above which
-    /// health is degraded (0 to 1).
+    /// Frames dropped or refused over the window, as a fraction of those received in it, above which health
+    /// is degraded, 0..=1.
     pub max_frame_drop_fraction: f64,
-    /// Transport errors, input-queue drops and refused odometry each, per second over the window, above
-    /// which health is degraded.
+    /// Transport errors, input-queue drops and refused odometry each, per second over the window, above which
+    /// health is degraded, >= 0.
     pub max_error_rate_hz: f64,
-    /// Frames fused while the robot has not moved one step for this long is stuck, seconds (0: not
-    /// watched). The daemon replans every `daemon.replan_idle_s` meanwhile.
+    /// Frames fused while the robot has not moved a step for this long is stuck, s, >= 0; 0 = not watched. The
+    /// daemon replans every replan_idle_s meanwhile.
     pub stuck_s: f64,
 }
 

@@ -65,30 +65,32 @@ impl Clock for SystemClock {
 }
 
 /// Bounds and deadlines of the synchroniser.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct SyncConfig {
-    /// Largest gap between two odometry samples across which a pose is interpolated, in nanoseconds.
+    /// Largest gap between two odometry samples that a frame's pose is interpolated across, ns (0.2 s).
     pub max_odometry_gap_ns: i64,
-    /// How long a frame waits (arrival clock) for its detections and for odometry past its capture time.
+    /// How long a frame waits, on the arrival clock, for its detections and for odometry past its capture
+    /// time, ns (0.5 s). This bounds the delay a frame can add.
     pub deadline_ns: i64,
-    /// Pass on a frame whose detections missed the deadline without detections (its depth still maps free
-    /// space) instead of dropping it.
+    /// true: a frame whose detections missed the deadline is passed on without them (its depth still maps
+    /// free space); false: it is dropped.
     pub depth_only_without_detections: bool,
     /// Frames waiting at most; when full, the oldest is dropped.
     pub max_pending_frames: usize,
     /// Detections waiting for their frame at most; when full, the oldest are dropped.
     pub max_pending_detections: usize,
-    /// Odometry samples kept (at 100 Hz, 512 is about 5 s of history).
+    /// Odometry samples kept (512 is about 5 s at 100 Hz).
     pub odometry_capacity: usize,
-    /// How far a stream's stamp may lead its previous accepted stamp beyond the receiver time elapsed
-    /// between the two, in nanoseconds; further ahead is dropped as ahead of the receiver's clock.
+    /// How far a stream's stamp may lead its previous accepted stamp beyond the receiver time elapsed between
+    /// the two, ns (2 s); further ahead is dropped as ahead of the receiver's clock (one bad stamp cannot
+    /// stop fusion).
     pub max_future_ns: i64,
-    /// Consecutive, mutually consistent messages that do not fit a stream's history after which the
-    /// history is replaced by theirs (a jump back in time, a restarted sender).
+    /// Consecutive, mutually consistent messages that do not fit a stream's history after which the history
+    /// is replaced by theirs (a jump back in time, a restarted sender).
     pub reset_after_messages: u32,
-    /// Fastest the robot base moves, m/s: an odometry sample further from the newest than this speed
-    /// allows (plus 0.1 m) does not fit the history (a teleport, or another publisher's robot).
+    /// Fastest the robot base moves, m/s: an odometry sample further from the newest than this allows (plus
+    /// 0.1 m) does not fit the history (a teleport, or another publisher's robot).
     pub max_speed_m_s: f64,
 }
 

@@ -1,4 +1,4 @@
-//! The one configuration file (`config/lookaround.toml` documents every field with its default).
+//! The one configuration file (`config/lookaround.toml`, written from this file's structs by `config_doc`).
 //!
 //! Each section is the config struct of the crate it configures, defined next to its code; this file
 //! only assembles them. Every field has a default; an unknown key or a bad value is an error naming the
@@ -12,35 +12,74 @@ use lookaround_daemon::{DaemonConfig, PortsConfig};
 use lookaround_sim::SimConfig;
 use serde::Deserialize;
 
-/// The whole file.
-#[derive(Debug, Clone, Default, Deserialize)]
+/// config/lookaround.toml: the configuration of the `lookaround` binary, every key at its default.
+///
+/// Written by `lookaround config` from the doc comments of the code's config structs (a test checks that
+/// the shipped file is what it prints): to change a text here, change the doc comment.
+///
+/// Every key is optional: a key left out takes the value written here, so this file as shipped behaves
+/// exactly like no file at all. Copy it and change what you need, or write a file with only the keys you
+/// change; `lookaround config --check FILE` checks one. The one exception is a `[ports.*]` table: once
+/// written, it needs its `carrier` and its `channel` (LCM) or `service` (iceoryx2).
+///
+/// An unknown key or a bad value is an error at start that names the key, the value and what is allowed.
+/// ```text
+///   lookaround run  --config config/lookaround.toml     # every section but [sim]
+///   lookaround demo --config config/lookaround.toml     # every section; [lcm] url is the demo's own
+///   lookaround sim  --config config/lookaround.toml     # [lcm], [ports] and [sim]
+///   lookaround map  --config config/lookaround.toml ... # [ports], [sync] and [map]
+/// ```
+/// Units are in the key names: _m metres, _deg degrees, _rad radians, _s seconds, _ns nanoseconds,
+/// _px pixels, _bytes bytes. "Paper:" marks the value the Look Around paper uses.
+#[derive(Debug, Clone, Default, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
-    /// The LCM instance every LCM-bound port shares.
+    /// The LCM instance shared by every port bound to LCM.
     pub lcm: LcmSection,
-    /// Which carrier each port uses.
+    /// Ports: which carrier each one uses. Two carriers:
+    /// ```text
+    ///   carrier = "lcm"       channel = "NAME"           LCM channel, at most 63 bytes
+    ///                         queue_depth = 8            messages an input queues before dropping the oldest
+    ///                                                    (8 when left out of a table you write)
+    ///   carrier = "iceoryx2"  service = "lookaround/x"   iceoryx2 shared-memory service name
+    ///                         max_message_bytes = 2097152  largest message, allocated once (2 MiB)
+    ///                         queue_depth = 2            unread messages kept per reader; oldest overwritten
+    ///                         max_readers = 4            readers that may attach
+    /// ```
+    /// A port can move between carriers by configuration alone: both carry the LCM encoding. Shared memory
+    /// per iceoryx2 service is about max_message_bytes * (max_readers * queue_depth + 2), so /dev/shm must
+    /// hold about 9.3 MB per RGB-D frame service with 2 readers at depth 2. For example:
+    /// ```text
+    ///   [ports.rgbd]
+    ///   carrier = "iceoryx2"
+    ///   service = "lookaround/rgbd"
+    /// ```
     pub ports: PortsConfig,
-    /// Pairing of frames, detections and odometry.
+    /// Pairing of frames with their detections and with odometry. A frame that cannot be paired is dropped
+    /// and the reason counted in STATUS; nothing is guessed.
     pub sync: SyncConfig,
-    /// The semantic voxel map.
+    /// The semantic voxel map and the top-down maps derived from it.
     pub map: lookaround_map::MapConfig,
-    /// Policy, planner, replanning and reporting of `lookaround run`.
+    /// `lookaround run`: which policy, when to replan, how often to report.
     pub daemon: DaemonConfig,
     /// The simulated robot of `lookaround sim` and `lookaround demo`.
     pub sim: SimConfig,
-    /// The frame queue of `lookaround run` (keyframes for the nightly self-training); no `[queue]`
-    /// section, no recording.
-    pub queue: Option<lookaround_queue::QueueConfig>,
-    /// Pseudo-labels from the map (`lookaround reconcile`).
+    /// Pseudo-labels from the map (`lookaround reconcile`, runtime/reconcile/README.md): every keyframe of a
+    /// session labelled from the session's last map snapshot.
     pub reconcile: lookaround_reconcile::ReconcileConfig,
+    /// The frame queue (`lookaround run`; `lookaround demo --record`): keyframes kept as MCAP files for the
+    /// nightly self-training. No [queue] table, no recording. Uncomment to record; the values shown are the
+    /// defaults of every key once the table exists. runtime/queue/README.md has the file layout and the
+    /// crash-safety rule.
+    pub queue: Option<lookaround_queue::QueueConfig>,
 }
 
 /// `[lcm]`.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct LcmSection {
-    /// LCM URL, e.g. `udpm://239.255.76.67:7667?ttl=0&recv_buf_size=8388608`. Empty: `LCM_DEFAULT_URL`,
-    /// then LCM's default. `file:///path.lcmlog?mode=w` records instead of sending.
+    /// LCM URL, e.g. "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=8388608", or "file:///path.lcmlog?mode=w"
+    /// to record instead of sending. Empty: $LCM_DEFAULT_URL, else LCM's default.
     pub url: String,
 }
 
@@ -80,34 +119,9 @@ impl Config {
 mod tests {
     use super::*;
 
-    /// The shipped file, which documents every key at its default.
-    const SHIPPED: &str = include_str!("../../../config/lookaround.toml");
-
     /// The error and all its context, as the binary prints it.
     fn message(e: &anyhow::Error) -> String {
         format!("{e:#}")
-    }
-
-    #[test]
-    fn shipped_file_is_exactly_the_defaults() {
-        let parsed = Config::parse(SHIPPED).expect("config/lookaround.toml parses");
-        assert_eq!(format!("{parsed:#?}"), format!("{:#?}", Config::default()));
-    }
-
-    #[test]
-    fn the_commented_queue_table_uncommented_is_the_queue_defaults() {
-        let start = SHIPPED
-            .find("# [queue]")
-            .expect("the shipped file documents [queue]");
-        let table: String = SHIPPED[start..]
-            .lines()
-            .filter_map(|l| l.strip_prefix("# "))
-            .filter(|l| l.starts_with('[') || l.contains(" = "))
-            .map(|l| format!("{l}\n"))
-            .collect();
-        let parsed = Config::parse(&table).expect("the [queue] table parses");
-        let expected = Some(lookaround_queue::QueueConfig::default());
-        assert_eq!(format!("{:?}", parsed.queue), format!("{expected:?}"));
     }
 
     #[test]

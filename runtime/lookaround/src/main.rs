@@ -2,6 +2,7 @@
 //! wires library crates to ports; no algorithm lives here. See this crate's README for the map.
 
 mod commands;
+mod config_doc;
 mod config_file;
 mod logging;
 
@@ -9,7 +10,9 @@ use std::process::ExitCode;
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
-use commands::{demo, mapping, queue_files, reconcile, replay, run, serve_gym, simulate, spying, types};
+use commands::{
+    configuration, demo, mapping, queue_files, reconcile, replay, run, serve_gym, simulate, spying, types,
+};
 
 /// The on-robot runtime of Look Around and Learn.
 #[derive(Debug, Parser)]
@@ -23,6 +26,8 @@ struct Cli {
 enum Command {
     /// Simulator and daemon together on one test scene: progress, a summary, a picture and a map snapshot.
     Demo(demo::Args),
+    /// The configuration file: every key at its default with its documentation, or `--check FILE`.
+    Config(configuration::Args),
     /// The daemon: frames, odometry and detections in; semantic map, policy and planner; goals out.
     Run(run::Args),
     /// List our LCM types with their fingerprints.
@@ -60,6 +65,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Demo(args) => demo::run(&args),
         Command::Run(args) => run::run(&args),
+        Command::Config(args) => configuration::run(&args),
         Command::Types(args) => types::run(&args),
         Command::Spy(args) => spying::run(&args),
         Command::Queue(args) => queue_files::run(&args),

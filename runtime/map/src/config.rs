@@ -8,7 +8,7 @@ use serde::Deserialize;
 use crate::error::MapError;
 
 /// Which per-object disagreement score feeds the top-down map H and the Look Around reward.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ScoreKind {
     /// Paper Eq. 1: entropy (natural log) of the mean normalised class-score vector of the object.
@@ -34,95 +34,101 @@ impl ScoreKind {
 }
 
 /// The semantic voxel map and everything derived from it.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct MapConfig {
-    /// Edge of one voxel in metres (paper: 0.05).
+    /// Edge of one voxel, m; at least 0.001. Paper: 0.05.
     pub voxel_size_m: f64,
-    /// Entries in every class-score vector, background included (project convention: 7 = six classes + background).
+    /// Entries in each class-score vector, background included, 2..=32 (six classes + background).
     pub num_classes: usize,
-    /// Index of the background entry in the class-score vector (project convention: 6, the last).
+    /// Index of the background entry in the score vector, below num_classes (the last one).
     pub background_class: usize,
-    /// Detections whose score is below this are ignored (paper: 0.5 while exploring).
+    /// Detections scoring below this are ignored, 0..=1. Paper: 0.5 while exploring.
     pub score_threshold: f32,
-    /// Side in pixels of the square structuring element masks are eroded with before lifting (paper: 7; 0 or 1 =
-    /// no erosion). Pixels outside the image count as set (OpenCV's default border), outside the mask box as unset.
+    /// Side of the square element masks are eroded with before lifting, px: 0 or 1 (no erosion) or an odd
+    /// size up to 63. Paper: 7. Pixels outside the image count as set (OpenCV's default
+    /// border), outside the mask box as unset.
     pub erosion_px: u32,
-    /// Depth is lifted only when strictly greater than this, metres (paper: 0.5).
+    /// Depth is lifted only when strictly above this, m; >= 0. Paper: 0.5.
     pub depth_min_m: f64,
-    /// Depth is lifted only when strictly less than this, metres (paper: 15).
+    /// Depth is lifted only when strictly below this, m; above depth_min_m. Paper: 15.
     pub depth_max_m: f64,
-    /// Lift every n-th mask pixel in x and y. Samples on a surface facing the camera are `n * depth / fx` apart, so
-    /// with n = 2 and fx ≈ 390 px every 0.05 m voxel closer than ~9.7 m is still hit.
+    /// Lift every n-th mask pixel in x and y, 1..=64. Samples on a surface facing the camera are
+    /// n * depth / fx apart: with 2 and fx near 390 px, every voxel closer than about 9.7 m is still hit.
     pub lift_stride_px: u32,
-    /// Frames larger than this many pixels are refused; it bounds every per-frame scratch buffer.
+    /// Frames with more pixels are refused (1280 x 1024); bounds every per-frame buffer. 1..=2^26.
     pub max_image_pixels: usize,
-    /// Frames with more detections than this are refused.
+    /// Frames with more detections are refused, 1..=4096.
     pub max_detections: usize,
-    /// Everything the map holds (voxel blocks, block index, objects, top-down grids, scratch), bytes. Fixed at
-    /// construction; the map never allocates past it.
+    /// Memory the map may ever use (voxel blocks, index, objects, top-down grids, scratch), bytes (64 MiB).
+    /// Fixed at start; the map never allocates past it.
     pub budget_bytes: usize,
-    /// Object records pre-allocated (part of `budget_bytes`).
+    /// Object records allocated up front (within budget_bytes), 1..=2^24.
     pub max_objects: usize,
-    /// Class-score vectors kept per object for the pairwise scores (reservoir sample; exact below this count).
+    /// Class-score vectors kept per object for the pairwise scores (a reservoir sample; exact below
+    /// this count), 2..=1024.
     pub samples_per_object: usize,
-    /// When the block pool is full, evict this fraction of it at once (farthest first, then least recently seen).
+    /// Share of the block pool evicted at once when it is full (farthest, then least recently seen);
+    /// in (0, 1]. 1/32.
     pub evict_fraction: f64,
-    /// Which disagreement score drives H and the Look Around reward.
+    /// Disagreement score behind H and the Look Around reward: "entropy" (paper Eq. 1: entropy of the mean
+    /// class-score vector), "cosine" or "euclidean" (mean pairwise distance between an object's score
+    /// vectors), or "count" (number of distinct hard classes given to the object).
     pub score_kind: ScoreKind,
-    /// Top-down maps H and M for the policy.
+    /// The policy's K x K top-down maps: disagreement H and explored M.
     pub topdown: TopDownConfig,
-    /// Explored / occupancy grid from the whole depth image.
+    /// The free / occupied / unknown grid built from the whole depth image.
     pub explored: ExploredConfig,
     /// Reward signals of the exploration policies.
     pub rewards: RewardConfig,
 }
 
 /// Top-down disagreement map H and explored map M, K×K over a window.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct TopDownConfig {
-    /// Side of the policy maps in cells (paper: K = 128).
+    /// Side of the maps, cells, 1..=4096. Paper: K = 128.
     pub k: usize,
-    /// Side of the square window the K×K maps cover, metres; one cell is `window_size_m / k`.
+    /// Side of the square window the maps cover, m; one cell is window_size_m / k (0.2 m).
     pub window_size_m: f64,
-    /// If true the window is centred on the agent (snapped to whole cells); otherwise on `window_centre_xy_m`.
+    /// true: the window is centred on the robot (snapped to whole cells); false: on window_centre_xy_m. The
+    /// shipped policies (models/policies) were trained with true: a goal is "this far this way".
     pub window_follows_agent: bool,
-    /// Centre of a fixed window, world x and y in metres.
+    /// Centre of the fixed window, world [x, y], m.
     pub window_centre_xy_m: [f64; 2],
-    /// Side of the square world area (centred on `window_centre_xy_m`) where top-down columns and explored cells
-    /// are kept, metres. Must be at least `window_size_m`.
+    /// Side of the square world area, centred on window_centre_xy_m, where top-down columns and explored
+    /// cells are kept, m; at least window_size_m and at most 16384 columns per side.
     pub extent_m: f64,
-    /// Object entries kept per top-down column (objects beyond this in one column are counted, not stored).
+    /// Objects kept per top-down column (more are counted, not stored), 1..=64.
     pub objects_per_column: usize,
-    /// Radius of the agent marker drawn into M, cells (0 = one cell).
+    /// Radius of the robot marker drawn into M, cells, 0..=64 (0 = one cell).
     pub agent_radius_cells: usize,
 }
 
 /// Free / occupied / unknown top-down grid.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ExploredConfig {
-    /// Edge of one explored cell, metres.
+    /// Edge of one explored cell, m; at most the top-down cell (window_size_m / k).
     pub cell_m: f64,
-    /// Points whose world z is in [obstacle_min_z_m, obstacle_max_z_m] are obstacles; below is floor (free).
+    /// Points with world z in [obstacle_min_z_m, obstacle_max_z_m] are obstacles; below is floor (free), m.
     pub obstacle_min_z_m: f64,
-    /// Upper end of the obstacle height band, metres (world z).
+    /// Top of the obstacle band, m; above obstacle_min_z_m.
     pub obstacle_max_z_m: f64,
-    /// Sample every n-th image column for the projective free-space update.
+    /// Use every n-th image column for the free-space update, 1..=64.
     pub column_stride_px: u32,
-    /// Sample every n-th image row for the projective free-space update.
+    /// Use every n-th image row for the free-space update, 1..=64.
     pub row_stride_px: u32,
 }
 
 /// Parameters of the reward signals.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct RewardConfig {
-    /// SEAL: objects whose largest mean class score exceeds this count their voxels (SEAL: 0.9).
+    /// SEAL: objects whose largest mean class score is above this count their voxels. SEAL: 0.9.
     pub seal_confidence: f64,
-    /// Informative Trajectories: an object is torn between two classes when its top-two mean foreground scores
-    /// differ by less than this.
+    /// Informative Trajectories: an object is torn between two classes when its top two mean foreground
+    /// scores differ by less than this; >= 0.
     pub torn_margin: f64,
     /// Informative Trajectories: weight of the torn-object term against the divergence term.
     pub torn_weight: f64,

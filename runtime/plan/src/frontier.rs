@@ -10,16 +10,16 @@ use crate::grid::{Cell, CellIx, Grid, Point2, Pose2};
 use crate::planner::Planner;
 
 /// How frontier goals are chosen.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct FrontierConfig {
-    /// Clusters with fewer frontier cells are ignored (noise at the edge of depth).
+    /// Clusters with fewer frontier cells are ignored (noise at the edge of depth), >= 1.
     pub min_cluster_cells: usize,
-    /// Distances below this count as this in gain / distance, metres (a cluster under the robot would
-    /// otherwise win whatever its size).
+    /// Distances below this count as this in gain / distance, m, > 0 (so a cluster under the robot does not
+    /// win whatever its size).
     pub distance_floor_m: f64,
-    /// The goal for a cluster is the reachable cell closest to it within this distance of one of its
-    /// cells, metres (frontier cells themselves border unknown space and so are never traversable).
+    /// A cluster's goal is the reachable cell closest to it within this distance of one of its cells, m, > 0
+    /// (frontier cells border unknown space and so are never traversable themselves).
     pub approach_m: f64,
 }
 

@@ -14,26 +14,26 @@ use crate::smooth::{Smoothing, SmoothingConfig, smooth};
 use crate::visibility::{NodeRules, VisibilityGraph, centre, segment_clear};
 
 /// How paths are planned. Every field has a default; unknown keys are rejected.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlannerConfig {
-    /// Radius of the disc that holds the robot's footprint, metres. Every point of a planned path keeps at
-    /// least this distance from every occupied or unknown cell (except the start-escape segment).
+    /// Radius of the disc holding the robot's footprint, m, >= 0. Every point of a path keeps this distance
+    /// from occupied and unknown cells (except the segment escaping from a start too close to one).
     pub robot_radius_m: f64,
-    /// Extra distance beyond `robot_radius_m` at which corner nodes are placed, metres.
+    /// Extra distance beyond robot_radius_m at which corner nodes are placed, m, >= 0.
     pub corner_offset_m: f64,
-    /// Corner nodes closer than this (same square bucket) are merged into one, metres.
+    /// Corner nodes closer than this are merged into one, m, >= 0.
     pub node_merge_m: f64,
-    /// Most graph nodes; when exceeded, the merge distance doubles until the count fits (bounds the
-    /// quadratic edge build).
+    /// Most graph nodes, 1..=20000; above it the merge distance doubles until the count fits (this bounds
+    /// the quadratic edge build).
     pub max_nodes: usize,
-    /// When the start cell is free but too close to an obstacle, the nearest cell with clearance within
-    /// this distance along a free straight line becomes the path's second point, metres.
+    /// From a free start too close to an obstacle, the path first goes to the nearest cell with clearance
+    /// within this distance along a free straight line, m, >= 0.
     pub start_escape_m: f64,
-    /// A goal farther than this from the closest reachable cell is an error rather than snapped, metres;
-    /// `inf` always snaps (the paper's rule: the closest reachable position).
+    /// A goal farther than this from the closest reachable cell is an error instead of being snapped,
+    /// m, >= 0; inf always snaps (the paper's rule: the closest reachable position).
     pub max_goal_snap_m: f64,
-    /// The QP smoothing.
+    /// Smoothing of the planned path by a small QP.
     pub smoothing: SmoothingConfig,
 }
 

@@ -9,13 +9,13 @@ use crate::grid::{Point2, Pose2};
 use crate::planner::Planner;
 
 /// How random goals are drawn.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct RandomConfig {
     /// Seed of the generator; the same seed and maps give the same goals.
     pub seed: u64,
-    /// Goals are drawn among reachable cells at least this far (straight line) from the robot, metres;
-    /// when there is none, among all reachable cells.
+    /// Goals are drawn among reachable cells at least this far (straight line) from the robot, m; when there
+    /// is none, among all reachable cells.
     pub min_distance_m: f64,
 }
 

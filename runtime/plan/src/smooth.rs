@@ -11,22 +11,23 @@ use crate::grid::{GridGeometry, Point2};
 use crate::visibility::segment_clear;
 
 /// How paths are smoothed.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct SmoothingConfig {
-    /// Smooth at all; `false` returns the raw visibility-graph path.
+    /// false: keep the raw visibility-graph path.
     pub enabled: bool,
-    /// Spacing of the points the raw path is densified into, metres (the raw waypoints are kept as points).
+    /// Spacing of the points the raw path is densified into, m, > 0 (the raw waypoints
+    /// are kept among them).
     pub spacing_m: f64,
-    /// Most points in one QP; a longer path is densified more coarsely so the QP stays small.
+    /// Most points in one QP, 3..=10000; a longer path is densified more coarsely.
     pub max_points: usize,
-    /// Weight of the squared second differences (smoothness).
+    /// Weight of the squared second differences (smoothness), > 0.
     pub smoothness_weight: f64,
-    /// Weight of the squared deviation from the raw path.
+    /// Weight of the squared deviation from the raw path, > 0.
     pub deviation_weight: f64,
-    /// Largest move of a point along x or y, metres; each point's box is further shrunk to traversable cells.
+    /// Largest move of a point along x or y, m, >= 0 (and never into a non-traversable cell).
     pub max_deviation_m: f64,
-    /// Interior-point iteration limit of the solver.
+    /// Iteration limit of the interior-point solver, >= 1.
     pub max_iterations: u32,
 }
 

@@ -56,7 +56,7 @@ pub enum PortError {
 
 /// How one port is carried. In TOML: `carrier = "lcm"` with `channel`, or `carrier = "iceoryx2"` with
 /// `service` and its bounds.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(tag = "carrier", rename_all = "lowercase")]
 pub enum Binding {
     Lcm(LcmBinding),
@@ -64,7 +64,7 @@ pub enum Binding {
 }
 
 /// An LCM channel on the process's LCM URL (`[lcm] url`, else `LCM_DEFAULT_URL`, else LCM's default).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct LcmBinding {
     /// LCM channel name, at most 63 bytes (LCM's limit).
@@ -92,7 +92,7 @@ impl LcmBinding {
 /// Shared memory used by one service is about `max_message_bytes × (max_readers × queue_depth + 2)`:
 /// a 640×480 RGB-D frame (1.55 MB) with 2 readers and depth 2 needs about 9.3 MB, so `/dev/shm` must
 /// hold at least that per frame service (Docker's default of 64 MB is enough for a handful).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ShmBinding {
     /// iceoryx2 service name, e.g. `lookaround/rgbd`.

@@ -14,7 +14,7 @@ const MIB: u64 = 1 << 20;
 const GIB: u64 = 1 << 30;
 
 /// When a frame is worth keeping: motion since the last keyframe, and a rate cap.
-#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct KeyframeConfig {
     /// A frame is a keyframe once the base has travelled this far (x, y) since the last one, metres (paper's
@@ -37,7 +37,7 @@ impl Default for KeyframeConfig {
 }
 
 /// The MCAP frame queue: where it writes, how files rotate, and the disk bounds.
-#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct QueueConfig {
     /// Directory the session files are written to (created if missing). Nothing else should live there.

@@ -6,12 +6,13 @@ use serde::Deserialize;
 pub const REFERENCE_PIXELS: u64 = 640 * 480;
 
 /// Disagreement Reconciliation's settings (`[reconcile]` of `config/lookaround.toml`).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReconcileConfig {
     /// A pixel whose lifted point is not in an object voxel takes the object of the nearest object-voxel
-    /// centre among its voxel's 26 neighbours within this distance, metres (0.1: two voxels; see
-    /// `lookaround_map::VoxelIndex`).
+    /// centre among its voxel's 26 neighbours within this distance, metres (two voxels: eroded masks and
+    /// lifting stride leave the voxels short of the silhouette; pose and depth noise move surfaces by
+    /// centimetres). The lookup is `lookaround_map::VoxelIndex`.
     pub tolerance_m: f64,
     /// Objects with fewer pixels in a frame are left out of that frame; stated at 640x480 and scaled with the
     /// image area (paper: 100).
@@ -20,7 +21,9 @@ pub struct ReconcileConfig {
     /// onto, not the object: they are left out of the projection (the map's own floor band is `[map.explored]
     /// obstacle_min_z_m`). A very negative value keeps every voxel (the paper's rule).
     pub floor_max_z_m: f64,
-    /// Objects whose voxels (floor left out) touch are one object (see `objects.rs`).
+    /// Objects whose voxels touch (one of the 26 neighbours, floor left out) are one object: the map splits
+    /// an object whose partial views did not overlap into fragments, often of different classes
+    /// (`objects.rs`).
     pub merge_touching: bool,
     /// Objects with fewer voxels than this (after the floor's are left out) are not labels in any frame.
     /// 1 keeps every object (the paper's rule); 10 was chosen on a domain-B validation session (README,

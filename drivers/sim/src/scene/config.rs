@@ -6,37 +6,37 @@ use crate::appearance::AppearanceDomain;
 use crate::error::SimError;
 
 /// How homes are generated.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct SceneConfig {
-    /// Fewest rooms in a home, corridor not counted (at least 2).
+    /// Fewest rooms in a home, corridor not counted; 2 <= rooms_min <= rooms_max.
     pub rooms_min: usize,
-    /// Most rooms in a home, corridor not counted (at most 6).
+    /// Most rooms in a home, corridor not counted; at most 6.
     pub rooms_max: usize,
-    /// Range of floor area per room used to size the home (m²).
+    /// Range [lo, hi] of floor area per room used to size the home, m^2; 7 <= lo <= hi <= 60.
     pub room_area_m2: [f64; 2],
-    /// Shortest side a room may have (m).
+    /// Shortest side a room may have, m, 2..=5.
     pub room_min_side_m: f64,
-    /// Probability that a home of 4 or more rooms is laid out along a corridor.
+    /// Probability that a home of 4 or more rooms is laid out along a corridor, 0..=1.
     pub corridor_probability: f64,
-    /// Corridor width between wall centre lines (m).
+    /// Corridor width between wall centre lines, m; 2 * passage_clearance_m + 0.3 ..= 3.
     pub corridor_width_m: f64,
-    /// Wall height (m); also the ceiling height.
+    /// Wall height, also the ceiling height, m, 2..=4.
     pub wall_height_m: f64,
-    /// Wall thickness (m).
+    /// Wall thickness, m, 0.05..=0.3.
     pub wall_thickness_m: f64,
-    /// Clear width of a doorway (m).
+    /// Clear width of a doorway, m; 2 * passage_clearance_m + 0.1 ..= 2.
     pub door_width_m: f64,
-    /// Probability of a door between adjacent rooms beyond those the spanning tree needs.
+    /// Probability of a door between adjacent rooms beyond those needed to join them all, 0..=1.
     pub extra_door_probability: f64,
-    /// Expected number of distractors per 10 m² of room floor.
+    /// Expected distractors (chairs, cabinets, shelves, lamps) per 10 m^2 of floor, 0..=5.
     pub distractors_per_10m2: f64,
-    /// Every room stays reachable from the start for a disk of this radius (m): the robot's
-    /// radius plus the worst deviation of the path follower (0.18 + 0.19).
+    /// Every room stays reachable from the start for a disc of this radius, m, 0.1..=0.6: the robot's radius
+    /// plus the path follower's worst deviation (0.18 + 0.19).
     pub passage_clearance_m: f64,
-    /// Resolution of the occupancy grid used for reachability (m per cell).
+    /// Cell of the occupancy grid used to check reachability, m, 0.02..=0.2.
     pub grid_resolution_m: f64,
-    /// Appearance domain the materials are drawn from.
+    /// The appearance domain materials are drawn from (this is the "home" domain).
     pub appearance: AppearanceDomain,
 }
 
