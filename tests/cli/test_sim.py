@@ -63,6 +63,11 @@ def test_sim_frames_decode_in_python_with_sizes_and_plausible_depth(lookaround_b
         assert abs(np.linalg.norm(odom.pose.orientation_xyzw) - 1) < 1e-9
     stamps = [t.odometry_t.decode(d).stamp_ns for d in got["LOOKAROUND_ODOM"]]
     assert stamps == sorted(stamps) and stamps == [f.stamp_ns for f in frames]
+    # Paced at 4 Hz the stamps follow the wall clock (they used to advance 0.5 s of simulated time per step
+    # whatever the rate: 2.5 s over these six frames, ending in the receiver's future).
+    span_s = (stamps[-1] - stamps[0]) / 1e9
+    assert 1.0 <= span_s < 2.2, span_s
+    assert stamps[-1] <= time.time_ns(), "a stamp in the future"
 
     n_dets = 0
     for data in got["LOOKAROUND_DETECTIONS"]:

@@ -33,7 +33,10 @@ pub struct Args {
     /// (a random walk), or `spin` (turn in place).
     #[arg(long, default_value = "goals")]
     pub walk: Walk,
-    /// Steps per second of wall time; 0 runs as fast as it can.
+    /// Steps per second of wall time. Above 0 the stamps follow the wall clock, as a robot's drivers'
+    /// do: each step is 1 / rate of simulated time (overriding `[sim] step_period_ns`), and a step that
+    /// comes late is stamped late. 0 runs as fast as it can in simulated time (`[sim] step_period_ns` per
+    /// step from the start), for logs.
     #[arg(long, default_value_t = 5.0, value_parser = super::non_negative)]
     pub rate_hz: f64,
     /// Seed of the random walk.
@@ -60,6 +63,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     let mut ports = Ports::with_lcm(Arc::clone(&lcm));
     let mut sim_ports = SimPorts::open(&mut ports, &config.ports)?;
+    let period = (args.rate_hz > 0.0).then(|| Duration::from_secs_f64(1.0 / args.rate_hz));
+    if let Some(period) = period {
+        // The simulated clock is the wall clock: a step lasts what the pacing gives it.
+        config.sim.step_period_ns = u64::try_from(period.as_nanos()).unwrap_or(u64::MAX);
+        config.sim.validate().context("--rate-hz")?;
+    }
     let mut sim = Sim::new(config.sim.clone()).context("cannot start the simulator")?;
     let mut driver = Driver::new(args.walk, args.walk_seed);
     let mut truth = args
@@ -67,9 +76,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .as_deref()
         .map(|dir| TruthWriter::create(dir, sim.scene()))
         .transpose()?;
-    let period = (args.rate_hz > 0.0).then(|| Duration::from_secs_f64(1.0 / args.rate_hz));
-    let start_ns = wall_ns();
-    let started = Instant::now();
+    let mut start_ns = wall_ns();
+    let began = Instant::now();
+    let mut started = began;
     tracing::info!(
         "sim: scene {} ({} objects), {} steps, walk {:?}, publishing on {}",
         config.sim.scene_seed,
@@ -89,7 +98,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
         if let Some(period) = period {
             let due = started + period.mul_f64((step + 1) as f64);
-            std::thread::sleep(due.saturating_duration_since(Instant::now()));
+            let now = Instant::now();
+            std::thread::sleep(due.saturating_duration_since(now));
+            // Behind by more than a step (rendering slower than the rate): the clock moves on without
+            // the simulation, so later stamps stay on the wall clock (a gap, as a late driver's would).
+            let late = now.saturating_duration_since(due);
+            if late > period {
+                start_ns += i64::try_from(late.as_nanos()).unwrap_or(i64::MAX);
+                started += late;
+            }
         }
     }
     if let Some(truth) = &mut truth {
@@ -98,7 +115,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     tracing::info!(
         "sim: done, {} steps in {:.1} s, {} goals received ({} rejected)",
         args.steps,
-        started.elapsed().as_secs_f64(),
+        began.elapsed().as_secs_f64(),
         driver.goals_received,
         driver.goals_rejected
     );
