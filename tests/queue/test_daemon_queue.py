@@ -24,7 +24,7 @@ STEPS = 150
 @pytest.fixture(scope="module")
 def sim_log(lookaround_bin, tmp_path_factory):
     """150 steps of the simulated robot on a random walk as an LCM log: 160x120 RGB-D frames (so that small
-    files and budgets rotate often), 0.5 s apart in their stamps, logged over 7.5 s (20 steps/s)."""
+    files and budgets rotate often), stamped by the wall clock as it logged them over 7.5 s (20 steps/s)."""
     tmp = tmp_path_factory.mktemp("sim")
     path = tmp / "sim.lcmlog"
     config = tmp / "sim.toml"
@@ -57,11 +57,11 @@ def _config(tmp_path, queue_dir, **queue):
     table = {
         "dir": f'"{queue_dir}"',
         "file_max_bytes": 256 * 1024,  # a raw 160x120 RGB-D frame is 96 kB, a map snapshot about 140 kB
-        "file_max_s": 2.0,  # log time: about four keyframes per file
+        "file_max_s": 1.0,  # log time (the least allowed): about 20 keyframes per file
         "budget_bytes": BUDGET,
         "free_floor_bytes": 0,
         "chunk_bytes": 4096,  # every keyframe finishes its chunk
-        "map_snapshot_period_s": 10.0,
+        "map_snapshot_period_s": 2.0,  # three in the session's 7.5 s, and the session-end one
         **queue,
     }
     text = "[queue]\n" + "".join(f"{k} = {v}\n" for k, v in table.items())
@@ -125,7 +125,7 @@ def test_recorded_session_lists_verifies_and_exports(lookaround_bin, lcm_py_type
     [session] = _listing(lookaround_bin, queue_dir)
     assert session["keyframes"] == keyframes
     assert session["map_snapshots"] == snapshots_written >= 2, "periodic snapshots and the session-end one"
-    assert len(session["files"]) >= 10, "files rotate by log time"
+    assert len(session["files"]) >= 6, "files rotate by log time (7.5 s of it at file_max_s = 1)"
     assert all(f["state"] == "complete" and f["stopped"] is None for f in session["files"])
 
     verify = _queue(lookaround_bin, "verify", "--dir", queue_dir)

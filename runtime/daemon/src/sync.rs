@@ -37,6 +37,11 @@
 //! - A second publisher on a channel shows as messages that do not fit interleaved with messages that
 //!   do: a run of non-fitting messages interrupted by fitting ones and then continued is counted in
 //!   `*_publisher_conflicts`; the history that was there first is kept.
+//! - A frame carries no pose, so a second camera whose clock is close to the first's would fit by its
+//!   stamps alone; one publisher numbers its frames in capture order, so a frame fits only when its
+//!   `sequence` is in step with its stamp: above the numbers of the frames stamped before it, below those
+//!   stamped after, and not further ahead than [`MAX_FRAME_RATE_HZ`] frames per second of stamp time
+//!   could make it. A restarted camera numbering from 0 again is a run like any other new history.
 
 use std::collections::VecDeque;
 
@@ -45,6 +50,10 @@ use nalgebra::{Isometry3, Translation3, Vector3};
 use serde::Deserialize;
 
 use crate::pose::isometry_from_pose;
+
+/// More frames per second of stamp time than any camera we fuse gives: a frame whose sequence leads the
+/// previous frame's by more than this rate allows (plus two) is another publisher's.
+pub const MAX_FRAME_RATE_HZ: f64 = 1000.0;
 
 /// The receiver's clock that stamps are judged against.
 pub trait Clock: std::fmt::Debug + Send {
@@ -311,6 +320,8 @@ struct Run {
     stamp_ns: i64,
     received_ns: i64,
     position_m: Option<Vector3<f64>>,
+    /// The frame's `sequence` (frames only).
+    sequence: Option<i64>,
     /// Messages of the run since the last one that fit the history.
     consecutive: u32,
     /// A message fitting the history came since the run's last message.
@@ -383,13 +394,16 @@ struct TimeCounters<'a> {
 
 impl Timeline {
     /// Judges a message stamped `stamp_ns` and received at `received_ns` (receiver's clock); `fit` is how
-    /// it stands to the stream's history, `position_m` is its pose's position (odometry only).
+    /// it stands to the stream's history, `position_m` is its pose's position (odometry only), `sequence`
+    /// its number (frames only).
+    #[allow(clippy::too_many_arguments)] // one message's facts, the limits and the counters it moves
     fn judge(
         &mut self,
         stamp_ns: i64,
         received_ns: i64,
         fit: Fit,
         position_m: Option<Vector3<f64>>,
+        sequence: Option<i64>,
         limits: &Limits,
         counters: TimeCounters<'_>,
     ) -> Verdict {
@@ -413,6 +427,7 @@ impl Timeline {
             stamp_ns > run.stamp_ns
                 && !limits.ahead(stamp_ns, received_ns, (run.stamp_ns, run.received_ns))
                 && limits.reachable(run.position_m, position_m, stamp_ns - run.stamp_ns)
+                && in_step(run.sequence.zip(sequence), stamp_ns - run.stamp_ns)
         });
         let consecutive = match continued {
             Some(run) => {
@@ -433,11 +448,21 @@ impl Timeline {
             stamp_ns,
             received_ns,
             position_m,
+            sequence,
             consecutive,
             interrupted: false,
         });
         if ahead { Verdict::Ahead } else { Verdict::Foreign }
     }
+}
+
+/// Whether a frame numbered `later` and stamped `dt_ns` after one numbered `earlier` (the pair, if both are
+/// known) can come from the same camera: a larger number, by no more than [`MAX_FRAME_RATE_HZ`] allows.
+fn in_step(numbers: Option<(i64, i64)>, dt_ns: i64) -> bool {
+    numbers.is_none_or(|(earlier, later)| {
+        let most = (MAX_FRAME_RATE_HZ * dt_ns.max(0) as f64 * 1e-9) as i64 + 2;
+        later > earlier && later - earlier <= most
+    })
 }
 
 /// The synchroniser. Single-threaded: the daemon's input stage owns it.
@@ -523,10 +548,15 @@ impl Synchroniser {
             conflicts: &mut self.counters.odometry_publisher_conflicts,
         };
         let received_ns = self.clock.now_ns();
-        match self
-            .odometry_time
-            .judge(stamp_ns, received_ns, fit, position_m, &self.limits, counters)
-        {
+        match self.odometry_time.judge(
+            stamp_ns,
+            received_ns,
+            fit,
+            position_m,
+            None,
+            &self.limits,
+            counters,
+        ) {
             Verdict::Fits => {}
             Verdict::Ahead => return self.counters.count(DropReason::OdometryAhead),
             Verdict::Foreign if behind => return self.counters.count(DropReason::OdometryTimeBackwards),
@@ -540,6 +570,25 @@ impl Synchroniser {
     }
 
     /// A new frame history: what waits belongs to the old one and goes, counted as out of order.
+    /// Whether `frame`'s number is in step with its stamp among the frames passed on and pending: the
+    /// newest frame stamped before it and the oldest stamped after it must bracket it (see [`in_step`]).
+    fn numbered_in_step(&self, frame: &RgbdFrame) -> bool {
+        let known = || {
+            self.last_passed
+                .into_iter()
+                .chain(self.frames.iter().map(|p| (p.frame.sequence, p.frame.stamp_ns)))
+        };
+        let before = known()
+            .filter(|&(_, stamp)| stamp < frame.stamp_ns)
+            .max_by_key(|&(_, stamp)| stamp);
+        let after = known()
+            .filter(|&(_, stamp)| stamp > frame.stamp_ns)
+            .min_by_key(|&(_, stamp)| stamp);
+        let before_ok = before.is_none_or(|(s, t)| in_step(Some((s, frame.sequence)), frame.stamp_ns - t));
+        let after_ok = after.is_none_or(|(s, t)| in_step(Some((frame.sequence, s)), t - frame.stamp_ns));
+        before_ok && after_ok
+    }
+
     fn restart_frames(&mut self) {
         for _ in self.frames.drain(..) {
             self.counters.count(DropReason::FrameOutOfOrder);
@@ -574,18 +623,26 @@ impl Synchroniser {
             self.counters.count(DropReason::FrameDuplicate);
             return;
         }
-        let fit = self
+        let mut fit = self
             .limits
             .fit(frame.stamp_ns, self.last_passed.map(|(_, t)| t), true);
+        if fit == Fit::Fits && !self.numbered_in_step(&frame) {
+            fit = Fit::Foreign;
+        }
         let counters = TimeCounters {
             resets: &mut self.counters.frame_history_resets,
             conflicts: &mut self.counters.frame_publisher_conflicts,
         };
         let received_ns = self.clock.now_ns();
-        match self
-            .frame_time
-            .judge(frame.stamp_ns, received_ns, fit, None, &self.limits, counters)
-        {
+        match self.frame_time.judge(
+            frame.stamp_ns,
+            received_ns,
+            fit,
+            None,
+            Some(frame.sequence),
+            &self.limits,
+            counters,
+        ) {
             Verdict::Fits => {}
             Verdict::Ahead => return self.counters.count(DropReason::FrameAhead),
             Verdict::Foreign => return self.counters.count(DropReason::FrameOutOfOrder),
@@ -1227,6 +1284,55 @@ mod tests {
         let c = s.counters();
         assert!(c.frame_publisher_conflicts >= 18, "{c:?}");
         assert_eq!(c.frame_history_resets, 0);
+    }
+
+    #[test]
+    fn a_second_camera_on_the_same_clock_is_a_conflict_and_none_of_its_frames_is_fused() {
+        // Robot B's frames are stamped 30 ms after robot A's, on the same clock: by stamps alone each fits.
+        // Numbered from 0 (started later) or far ahead (running for hours), they are out of step with A's.
+        for b_first in [0, 1_000_000] {
+            let clock = TestClock::default();
+            let mut s = timed(&clock);
+            let mut robot = Robot::new();
+            robot.drive(&mut s, &clock, 0, 1_000 * MS, 0, 0.0);
+            let mut t = 1_000 * MS;
+            let mut b = b_first;
+            while t < 3_000 * MS {
+                robot.drive(&mut s, &clock, t, t + 100 * MS, 0, 0.0);
+                s.push_frame(frame(b, T0 + t + 30 * MS), t + 30 * MS);
+                s.push_detections(dets(b, T0 + t + 30 * MS), t + 30 * MS);
+                b += 1;
+                t += 100 * MS;
+            }
+            robot.drive(&mut s, &clock, t, t + 500 * MS, 0, 0.0);
+            let foreign = robot
+                .fused
+                .iter()
+                .filter(|x| x.frame.stamp_ns % (100 * MS) != 0)
+                .count();
+            assert_eq!(foreign, 0, "robot B's frames fused (B numbered from {b_first})");
+            assert!(
+                robot.fused.len() >= 33,
+                "{} of robot A's 35 frames fused",
+                robot.fused.len()
+            );
+            let c = s.counters();
+            assert!(c.frame_publisher_conflicts >= 15, "{c:?}");
+            assert_eq!(c.frame_history_resets, 0, "{c:?}");
+        }
+    }
+
+    #[test]
+    fn a_camera_restarted_numbering_from_zero_is_a_new_history() {
+        let clock = TestClock::default();
+        let mut s = timed(&clock);
+        let mut robot = Robot::new();
+        robot.drive(&mut s, &clock, 0, 1_000 * MS, 0, 0.0);
+        robot.sequence = 0;
+        let fused = robot.drive(&mut s, &clock, 1_000 * MS, 3_000 * MS, 0, 0.0);
+        let c = s.counters();
+        assert_eq!(c.frame_history_resets, 1, "{c:?}");
+        assert!(fused >= 14, "{fused} fused after the restart");
     }
 
     #[test]
