@@ -14,8 +14,8 @@ import os
 import subprocess
 import time
 
+import lookaround_lcm_types as lcm_types
 import torch
-from lookaround_models.detector import lcm_types
 from lookaround_models.detector.dataset import write_toml
 from lookaround_models.detector.model import DetectorConfig, build_detector, save_weights
 

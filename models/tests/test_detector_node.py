@@ -9,10 +9,10 @@ import sys
 import time
 
 import lcm
+import lookaround_lcm_types as lcm_types
 import numpy as np
 import pytest
 import torch
-from lookaround_models.detector import lcm_types
 from lookaround_models.detector.model import DetectorConfig, build_detector, save_weights
 from lookaround_models.detector.node import decode_rle, encode_rle
 

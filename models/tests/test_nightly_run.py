@@ -26,9 +26,9 @@ import sys
 import time
 from pathlib import Path
 
+import lookaround_lcm_types as lcm_types
 import pytest
 from lookaround_models import nightly
-from lookaround_models.detector import lcm_types
 from lookaround_models.detector.model import load_weights
 from lookaround_models.detector.node import weights_id
 

@@ -39,12 +39,12 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import lookaround_lcm_types as lcm_types
 import numpy as np
 from faster_coco_eval.core import mask as mask_util
 from PIL import Image
 
 from lookaround_models.cli import dataclass_parser
-from lookaround_models.detector import lcm_types
 from lookaround_models.detector.classes import CLASS_NAMES, categories
 from lookaround_models.gym_env import find_binary
 

@@ -34,11 +34,11 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
+import lookaround_lcm_types as lcm_types
 import numpy as np
 import torch
 
 from lookaround_models.cli import dataclass_parser
-from lookaround_models.detector import lcm_types
 from lookaround_models.detector.classes import CLASS_NAMES
 from lookaround_models.detector.model import WeightsError, detect, load_weights
 
