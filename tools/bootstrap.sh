@@ -50,9 +50,11 @@ req="$root/tools/requirements.txt"
 overrides="$root/tools/requirements-overrides.txt"
 uv_version=0.13.15
 stamp="$venv/.requirements.sha256"
-# The pins, the overrides, uv's version and models/ (installed editable: its code is live, its metadata
-# is not) decide a reinstall.
-want="$( (cat "$req" "$overrides" "$root/models/pyproject.toml"; echo "uv $uv_version") | sha256sum | cut -d' ' -f1)"
+# The pins, the overrides, uv's version and our three Python projects (installed editable: their code is
+# live, their metadata is not) decide a reinstall.
+projects=("$root/lcm_types/python" "$root/models" "$root/drivers/python")
+want="$( (cat "$req" "$overrides"; for p in "${projects[@]}"; do cat "$p/pyproject.toml"; done
+          echo "uv $uv_version") | sha256sum | cut -d' ' -f1)"
 if [ ! -x "$venv/bin/python" ]; then
     say "creating $venv"
     python3 -m venv "$venv"
@@ -63,14 +65,17 @@ if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
         say "WARNING: $free_mb MB free on the disk of $venv; the Python packages need ~4.5 GB and a cold" \
             "Rust build ~2 GB more (df -h $venv)"
     fi
-    say "installing Python packages from tools/requirements.txt, and models/ (editable), with uv $uv_version"
+    say "installing Python packages from tools/requirements.txt, and lcm_types/python, models/ and" \
+        "drivers/python (editable), with uv $uv_version"
     "$venv/bin/pip" install -q --disable-pip-version-check --no-cache-dir "uv==$uv_version"
     export UV_CACHE_DIR="$venv/.uv-cache"   # same disk as the venv, so uv hard-links instead of copying
     # The system's certificate store, as pip's: uv's own roots refuse a registry behind a TLS-inspecting
     # proxy unless SSL_CERT_FILE happens to be set (measured here: "invalid peer certificate: UnknownIssuer").
     export UV_SYSTEM_CERTS=1
     "$venv/bin/uv" pip install --quiet --python "$venv/bin/python" -r "$req" --override "$overrides"
-    "$venv/bin/uv" pip install --quiet --python "$venv/bin/python" --no-deps -e "$root/models"
+    for p in "${projects[@]}"; do
+        "$venv/bin/uv" pip install --quiet --python "$venv/bin/python" --no-deps -e "$p"
+    done
     echo "$want" >"$stamp"
 fi
 # The jar of our LCM types (and the RGB-D plugin) for the real lcm-spy; rebuilt only when a source changed.
