@@ -11,7 +11,12 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 UNITS = ROOT / "config" / "systemd"
-SERVICES = ["lookaround.service", "lookaround-detect.service", "lookaround-nightly.service"]
+SERVICES = [
+    "lookaround.service",
+    "lookaround-detect.service",
+    "lookaround-nightly.service",
+    "lookaround-can-odometry.service",
+]
 ALL_UNITS = [*SERVICES, "lookaround-nightly.timer"]
 
 
@@ -30,6 +35,7 @@ def system_root(lookaround_bin, tmp_path_factory):
         (lookaround_bin, "usr/local/bin/lookaround"),
         (venv_bin / "lookaround-detect", "opt/lookaround/venv/bin/lookaround-detect"),
         (venv_bin / "lookaround-nightly", "opt/lookaround/venv/bin/lookaround-nightly"),
+        (venv_bin / "lookaround-can-odometry", "opt/lookaround/venv/bin/lookaround-can-odometry"),
         ("/bin/kill", "bin/kill"),
         ("/bin/systemctl", "bin/systemctl"),
     ]:
@@ -54,7 +60,12 @@ def test_systemd_analyze_verify_accepts_the_units(system_root):
 
 @pytest.mark.parametrize(
     ("service", "at_most"),
-    [("lookaround.service", 2.0), ("lookaround-detect.service", 2.0), ("lookaround-nightly.service", 1.0)],
+    [
+        ("lookaround.service", 2.0),
+        ("lookaround-detect.service", 2.0),
+        ("lookaround-nightly.service", 1.0),
+        ("lookaround-can-odometry.service", 2.0),
+    ],
 )
 def test_systemd_analyze_security_rates_the_sandbox(system_root, service, at_most):
     done = subprocess.run(
