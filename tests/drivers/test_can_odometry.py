@@ -314,4 +314,5 @@ def test_the_simulators_robot_through_can_into_the_daemon(
 
     statuses = listen.got["LOOKAROUND_STATUS"]
     fused = max(s.frames_fused for s in statuses)
+    print(f"the daemon fused {fused} of {steps} frames with the CAN odometry")
     assert fused >= 0.8 * steps, (fused, [s.health_detail for s in statuses[-3:]], errs["daemon"][-2000:])
