@@ -27,10 +27,10 @@ import signal
 import sys
 import textwrap
 import time
-import tomllib
 from collections import Counter
 from pathlib import Path
 
+from lookaround_drivers.config import ConfigError, check_channel, load_sections
 from lookaround_drivers.wheel_odometry import Base, DiffDrive, Drift, EncoderFrames, Pose, Rejected
 
 REPO = Path(__file__).resolve().parents[3]
@@ -45,10 +45,6 @@ REASONS = (
     "stamp_not_increasing",
     "tick_jump",
 )
-
-
-class ConfigError(ValueError):
-    pass
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,11 +87,7 @@ class Config:
     @staticmethod
     def load(path: Path | None) -> Config:
         """The file (every key optional), checked: an unknown key or a bad value names the key."""
-        raw = tomllib.loads(path.read_text()) if path else {}
-        unknown = set(raw) - set(SECTIONS)
-        if unknown:
-            raise ConfigError(f"unknown section [{sorted(unknown)[0]}] (known: {', '.join(SECTIONS)})")
-        config = Config(**{name: _section(name, cls, raw.get(name, {})) for name, cls in SECTIONS.items()})
+        config = Config(**load_sections(path, SECTIONS))
         config.check()
         return config
 
@@ -120,32 +112,11 @@ class Config:
             raise ConfigError(
                 f"lcm.initial_pose = {pose!r}: expected [x_m, y_m, yaw_rad], three finite numbers"
             )
-        for key in ("channel",):
-            for section in (self.lcm, self.status):
-                name = getattr(section, key)
-                if not 0 < len(name.encode()) <= 63:
-                    raise ConfigError(f"channel {name!r}: an LCM channel name is 1 to 63 bytes")
+        check_channel(self.lcm.channel)
+        check_channel(self.status.channel)
 
 
 SECTIONS = {"can": CanSection, "base": Base, "drift": Drift, "lcm": LcmSection, "status": StatusSection}
-
-
-def _section(name: str, cls, table: dict):
-    """One section's dataclass from its table; every value of its default's type (an int where a float is
-    expected is taken)."""
-    defaults = cls()
-    values = {}
-    for key, value in table.items():
-        if key not in {f.name for f in dataclasses.fields(cls)}:
-            known = ", ".join(f.name for f in dataclasses.fields(cls))
-            raise ConfigError(f"[{name}]: unknown key {key!r} (known: {known})")
-        want = type(getattr(defaults, key))
-        if want is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        if not isinstance(value, want) or (want is int and isinstance(value, bool)):
-            raise ConfigError(f"[{name}] {key} = {value!r}: expected a {want.__name__}")
-        values[key] = value
-    return cls(**values)
 
 
 class Driver:
