@@ -16,6 +16,7 @@ SERVICES = [
     "lookaround-detect.service",
     "lookaround-nightly.service",
     "lookaround-can-odometry.service",
+    "lookaround-realsense.service",
 ]
 ALL_UNITS = [*SERVICES, "lookaround-nightly.timer"]
 
@@ -36,6 +37,7 @@ def system_root(lookaround_bin, tmp_path_factory):
         (venv_bin / "lookaround-detect", "opt/lookaround/venv/bin/lookaround-detect"),
         (venv_bin / "lookaround-nightly", "opt/lookaround/venv/bin/lookaround-nightly"),
         (venv_bin / "lookaround-can-odometry", "opt/lookaround/venv/bin/lookaround-can-odometry"),
+        (venv_bin / "lookaround-realsense", "opt/lookaround/venv/bin/lookaround-realsense"),
         ("/bin/kill", "bin/kill"),
         ("/bin/systemctl", "bin/systemctl"),
     ]:
@@ -65,6 +67,7 @@ def test_systemd_analyze_verify_accepts_the_units(system_root):
         ("lookaround-detect.service", 2.0),
         ("lookaround-nightly.service", 1.0),
         ("lookaround-can-odometry.service", 2.0),
+        ("lookaround-realsense.service", 2.0),
     ],
 )
 def test_systemd_analyze_security_rates_the_sandbox(system_root, service, at_most):
