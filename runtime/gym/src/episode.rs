@@ -22,6 +22,7 @@ use lookaround_sim::{Observation, Sim, SimConfig};
 use serde_json::json;
 
 use crate::error::GymError;
+use crate::protocol::Reply;
 use crate::reward::RewardKind;
 use crate::truth::{self, PseudoLabels};
 
@@ -68,17 +69,6 @@ pub struct Gym {
     episode: Option<Episode>,
     /// The daemon's goal source for `A` requests (`--policy`).
     own: Option<GoalSource>,
-}
-
-/// A decision's outcome.
-#[derive(Debug)]
-pub struct Reply {
-    /// The chosen reward over the decision.
-    pub reward: f64,
-    /// Whether the episode is over.
-    pub done: bool,
-    /// Every reward signal and the loop's counters (and, at the episode's end, the `report`).
-    pub info: serde_json::Value,
 }
 
 impl Gym {

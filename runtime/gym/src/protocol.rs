@@ -21,7 +21,6 @@ use lookaround_map::TopDownMaps;
 use lookaround_sim::SceneSplit;
 use serde::Serialize;
 
-use crate::episode::Reply;
 use crate::reward::RewardKind;
 
 /// The hello's first bytes; the number is the protocol's version.
@@ -61,6 +60,17 @@ impl Shared {
             orientation_bins: lookaround_policy::ORIENTATION_BINS,
         }
     }
+}
+
+/// A decision's outcome, as [`write_reply`] sends it.
+#[derive(Debug)]
+pub struct Reply {
+    /// The chosen reward over the decision.
+    pub reward: f64,
+    /// Whether the episode is over.
+    pub done: bool,
+    /// Every reward signal and the loop's counters (and, at the episode's end, the `report`).
+    pub info: serde_json::Value,
 }
 
 /// The hello's payload for an episode of `k`×`k` maps, `episode_steps` steps, `replan_steps` per

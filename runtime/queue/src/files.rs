@@ -1,4 +1,4 @@
-//! File names and the listing of a queue directory.
+//! File names, the channel metadata every file carries, and the listing of a queue directory.
 //!
 //! `session-<start>-<seq>.mcap`, `<start>` the session's start in UTC (`20250131T235959Z`) and `<seq>` five
 //! digits, so that the names sort oldest first. A file being written is `*.mcap.part`; a recovery in progress
@@ -16,6 +16,10 @@ pub const PART: &str = ".mcap.part";
 pub const RECOVER: &str = ".mcap.recover";
 /// Suffix of a file set aside because nothing in it could be read.
 pub const CORRUPT: &str = ".mcap.corrupt";
+/// Metadata key of a channel's LCM fingerprint, `0x` and 16 lowercase hex digits.
+pub const FINGERPRINT_KEY: &str = "fingerprint";
+/// Message and schema encoding of every channel.
+pub const LCM_ENCODING: &str = "lcm";
 
 /// `session-<start>`, or `session-<start>_NN` (NN from 01) when a session of `dir` already has that name
 /// (two runs started in the same second): a name no file of `dir` uses yet. `_` sorts after `-`, so the

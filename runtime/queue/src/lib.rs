@@ -32,11 +32,9 @@ mod verify;
 
 pub use config::{KeyframeConfig, QueueConfig};
 pub use error::QueueError;
+pub use files::{FINGERPRINT_KEY, LCM_ENCODING};
 pub use keyframe::{Keyframer, Pose2};
-pub use queue::{
-    FINGERPRINT_KEY, FrameQueue, LCM_ENCODING, MAX_CHANNELS, QueueStats, RETRY_INTERVAL, Record, Written,
-    free_bytes,
-};
+pub use queue::{FrameQueue, MAX_CHANNELS, QueueStats, RETRY_INTERVAL, Record, Written, free_bytes};
 pub use read::{
     End, FileInfo, FileState, MessageView, Session, TopicCount, inspect, read_messages, session_of, sessions,
     sessions_of_files,

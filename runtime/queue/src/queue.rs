@@ -13,7 +13,7 @@ use mcap::records::MessageHeader;
 
 use crate::config::QueueConfig;
 use crate::error::QueueError;
-use crate::files::{self, COMPLETE, PART, RECOVER};
+use crate::files::{self, COMPLETE, FINGERPRINT_KEY, LCM_ENCODING, PART, RECOVER};
 use crate::keyframe::{Keyframer, Pose2};
 use crate::recover::{Recovery, recover_part};
 
@@ -21,10 +21,6 @@ use crate::recover::{Recovery, recover_part};
 pub const MAX_CHANNELS: usize = 256;
 /// Bytes a message record adds to its payload inside a chunk (opcode, length, header).
 const MESSAGE_OVERHEAD_BYTES: u64 = 1 + 8 + 2 + 4 + 8 + 8;
-/// Metadata key of a channel's LCM fingerprint, `0x` and 16 lowercase hex digits.
-pub const FINGERPRINT_KEY: &str = "fingerprint";
-/// Message and schema encoding of every channel.
-pub const LCM_ENCODING: &str = "lcm";
 
 /// One message to keep: its LCM encoding and what a reader needs to decode it.
 #[derive(Debug, Clone, Copy)]

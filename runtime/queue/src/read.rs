@@ -16,8 +16,7 @@ use mcap::records::Record;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
 use crate::error::QueueError;
-use crate::files::{self, COMPLETE, CORRUPT, PART};
-use crate::queue::FINGERPRINT_KEY;
+use crate::files::{self, COMPLETE, CORRUPT, FINGERPRINT_KEY, PART};
 
 /// Largest read handed to the reader at once, bytes.
 const READ_BYTES: usize = 1 << 20;
