@@ -271,7 +271,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"train: weights from {args.init_from}, log std {args.log_std_init}", flush=True)
     # A resumed run logs beside the first (SB3's CSV writer starts its file anew).
     log_dir = out / f"resume-{model.num_timesteps}" if args.resume else out
-    model.set_logger(configure(str(log_dir), ["csv"]))
+    model.set_logger(configure(str(log_dir), ["csv", "tensorboard"]))  # tensorboard --logdir OUT
 
     # ---- train -----------------------------------------------------------------------------------------
     started = time.monotonic()

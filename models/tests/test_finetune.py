@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import torch
 from faster_coco_eval.core import mask as mask_util
+from lookaround_models.curves import scalars_of
 from lookaround_models.detector import finetune
 from lookaround_models.detector.classes import categories
 from lookaround_models.detector.model import DetectorConfig, build_detector, load_weights, save_weights
@@ -104,6 +105,11 @@ def test_ours_trains_heads_with_both_extra_losses_and_keeps_the_backbone(setup):
     path = finetune.finetune(args_for(root, labels, weights, "ours"))
     rows = list(csv.DictReader(open(root / "ours" / "progress.csv")))
     assert len(rows) == 4  # 2 epochs of 2 batches
+    # The same curves for TensorBoard: every CSV column a scalar, at the rows' steps and values.
+    scalars = scalars_of(root / "ours" / "tb")
+    assert [s for s, _ in scalars["progress/loss"]] == [int(r["step"]) for r in rows]
+    got = [v for _, v in scalars["progress/loss_im"]]
+    assert np.allclose(got, [float(r["loss_im"]) for r in rows], atol=1e-5)  # float32 in the event file
     assert all(float(r["loss_im"]) >= 0 and float(r["loss_distil"]) > 0 for r in rows)
     # Every frame shows both objects, so the triplet loss has anchors; untrained features do not satisfy it.
     assert float(rows[0]["loss_im"]) > 0

@@ -7,6 +7,7 @@ import sys
 
 import onnx
 import pytest
+from lookaround_models.curves import scalars_of
 
 
 def _train(*args):
@@ -48,6 +49,9 @@ def test_train_writes_checkpoint_csv_and_onnx_then_resumes(
     rows = list(csv.DictReader((out / "progress.csv").open()))
     assert rows and {"time/total_timesteps", "train/value_loss", "train/approx_kl"} <= set(rows[-1])
     assert int(rows[-1]["time/total_timesteps"]) == 16
+    # The same curves for TensorBoard (stable-baselines3's writer, `tensorboard --logdir OUT`).
+    scalars = scalars_of(out)
+    assert {"train/value_loss", "train/approx_kl"} <= set(scalars), sorted(scalars)
 
     model = onnx.load(str(out / "policy.onnx"))
     onnx.checker.check_model(model)

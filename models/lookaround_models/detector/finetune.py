@@ -35,7 +35,6 @@ SIGTERM/SIGINT and at the end; a new start with the same directory resumes) and,
 ``--max-wall-s`` stops cleanly without writing ``finetuned.pt``: a fine-tune cut short is not a candidate.
 """
 
-import csv
 import json
 import signal
 import sys
@@ -51,6 +50,7 @@ from torch import nn
 from torchvision.models.detection.roi_heads import fastrcnn_loss, maskrcnn_loss
 
 from lookaround_models.cli import dataclass_parser
+from lookaround_models.curves import Curves
 from lookaround_models.detector.classes import NUM_CLASSES, NUM_SCORES, categories
 from lookaround_models.detector.data import DetectionDataset, hflip, load_coco
 from lookaround_models.detector.losses import batch_hard_triplet, soft_cross_entropy
@@ -283,15 +283,6 @@ def self_training_labels(model, root: Path, out: Path, threshold: float) -> Path
     return labels_dir
 
 
-def _append_csv(path: Path, row: dict) -> None:
-    new = not path.exists()
-    with open(path, "a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(row))
-        if new:
-            w.writeheader()
-        w.writerow(row)
-
-
 def finetune(args: Args) -> Path | None:
     """Runs the fine-tune; returns ``finetuned.pt``, or None when it stopped early (budget, signal)."""
     if args.method not in METHODS:
@@ -411,7 +402,7 @@ def finetune(args: Args) -> Path | None:
             "loss": round(loss.item(), 5),
             **{k2: round(losses[k2].item(), 5) for k2 in LOSS_TERMS if k2 in losses},
         }
-        _append_csv(out / "progress.csv", row)
+        Curves.at(out).append("progress", row)
         print(
             f"step {step}/{total_steps} {row['images_per_s']:.2f} img/s loss {row['loss']:.3f} ("
             + " ".join(f"{k2[5:]} {row[k2]:.3f}" for k2 in LOSS_TERMS if k2 in row)

@@ -18,7 +18,6 @@ Data order and augmentation are a function of (seed, sample index), so a resumed
 uninterrupted one would. The learning rate is a function of the step (linear warm-up, cosine decay).
 """
 
-import csv
 import json
 import math
 import signal
@@ -30,6 +29,7 @@ from pathlib import Path
 import torch
 
 from lookaround_models.cli import dataclass_parser
+from lookaround_models.curves import Curves
 from lookaround_models.detector.data import DetectionDataset, hflip
 from lookaround_models.detector.evaluate import evaluate_dataset
 from lookaround_models.detector.model import DetectorConfig, build_detector, count_parameters, save_weights
@@ -106,15 +106,6 @@ def sample(dataset: DetectionDataset, args: Args, index: int):
     return image, target
 
 
-def _append_csv(path: Path, row: dict) -> None:
-    new = not path.exists()
-    with open(path, "a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(row))
-        if new:
-            w.writeheader()
-        w.writerow(row)
-
-
 def _save_checkpoint(path: Path, model, opt, step: int, best: float, args: Args) -> None:
     tmp = path.with_suffix(".tmp")
     torch.save(
@@ -144,7 +135,7 @@ def validate(model, args: Args, step: int, out: Path, config: DetectorConfig, be
         "images": metrics["images"],
         "wall_s": round(time.monotonic() - t0, 1),
     }
-    _append_csv(out / "val.csv", row)
+    Curves.at(out).append("val", row)
     print(
         f"val {args.val} at step {step}: box AP50 {100 * row['box_ap50']:.1f}, mask AP50 "
         f"{100 * row['mask_ap50']:.1f} ({row['images']} images, {row['wall_s']} s)",
@@ -247,7 +238,7 @@ def train(args: Args) -> Path:
                 "lr": lr,
                 **{k: round(v / weight, 5) for k, v in running.items()},
             }
-            _append_csv(out / "progress.csv", row)
+            Curves.at(out).append("progress", row)
             print(
                 f"step {step}/{args.total_steps} epoch {row['epoch']:.2f} {row['images_per_s']:.2f} img/s "
                 f"lr {lr:.2e} "
