@@ -347,10 +347,12 @@ def scenario_publisher(ctx):
     after = counter(watch, "odometry_publisher_conflicts") + counter(watch, "frame_publisher_conflicts")
     recovered = watch.wait_ok(10)
     reported = "publisher_conflict" in causes(during)
+    still = "" if recovered is not None else f"; still degraded 10 s after: {watch.last()[2]}"
     return {
         "scenario": "publisher",
         "sent": "a second robot (another home) on the same channels for 30 steps (3 s)",
-        "survived": f"{after - conflicts} conflicting interleavings counted; the first robot's history kept",
+        "survived": f"{after - conflicts} conflicting interleavings counted; the first robot's history kept"
+        + still,
         "health": causes(during),
         "back_to_ok_s": recovered,
         "held": code == 0 and reported and recovered is not None,
