@@ -46,6 +46,10 @@ SCALES = {
     "large": {"datagrams": 1_000_000, "rate": 20_000, "outage_s": 15.0, "kills": 10, "kill_after_s": 4.0},
 }
 
+# `stuck` is not watched here: the simulated robot's goal follower can wedge against furniture for over a
+# minute on the long runs (measured 2026-12-20, large scale: "stuck: the robot has not moved a step for
+# 68 s"), a navigation matter the scenarios below do not provoke and would then never see cleared.
+# The rule itself is unit-tested both ways in runtime/daemon/src/health.rs.
 CONFIG = """\
 [daemon]
 status_period_s = 0.5
@@ -54,6 +58,7 @@ window_s = 3.0
 stale_rgbd_s = 1.5
 stale_odometry_s = 1.5
 stale_detections_s = 1.5
+stuck_s = 0.0
 """
 
 
