@@ -31,8 +31,8 @@ command -v mount >/dev/null || need_pkgs+=(mount)
 # systemd-analyze: the unit tests verify config/systemd/ and rate its sandbox (no running systemd needed).
 command -v systemd-analyze >/dev/null || need_pkgs+=(systemd)
 # libusb: pyrealsense2's library links it even to play a recording (drivers/python, the RealSense driver).
-[ -e /usr/lib/x86_64-linux-gnu/libusb-1.0.so.0 ] || ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0' \
-    || need_pkgs+=(libusb-1.0-0)
+# (grep reads all of ldconfig's list: `grep -q` would stop early and, under pipefail, fail the pipe.)
+ldconfig -p 2>/dev/null | grep 'libusb-1.0.so.0' >/dev/null || need_pkgs+=(libusb-1.0-0)
 # python3 and its venv module (Debian splits ensurepip into python3-venv).
 command -v python3 >/dev/null || need_pkgs+=(python3)
 python3 -c 'import ensurepip, venv' 2>/dev/null || need_pkgs+=(python3-venv)

@@ -6,7 +6,6 @@ import itertools
 import math
 import os
 import random
-import select
 import signal
 import subprocess
 import sys
@@ -16,6 +15,7 @@ from pathlib import Path
 import can
 import lcm
 import pytest
+from lcm_listener import Listener
 from lookaround_drivers.can_odometry import REPO
 from lookaround_drivers.wheel_odometry import Base, EncoderFrames, encode
 
@@ -52,23 +52,6 @@ def _config(tmp_path, url, port, initial_pose=(0.0, 0.0, 0.0), **base):
     return path
 
 
-class Listener:
-    """Decoded LCM messages by channel, as they arrive."""
-
-    def __init__(self, url, types, channels):
-        self.lc = lcm.LCM(url)
-        self.got = {c: [] for c in channels}
-        for channel, cls in channels.items():
-            sub = self.lc.subscribe(channel, lambda ch, data, cls=cls: self.got[ch].append(cls.decode(data)))
-            sub.set_queue_capacity(100_000)  # LCM's default keeps 30 unhandled messages per subscription
-
-    def pump(self, seconds):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            if select.select([self.lc.fileno()], [], [], 0.05)[0]:
-                self.lc.handle()
-
-
 def _driver(config, *args):
     return subprocess.Popen(
         [str(BIN / "lookaround-can-odometry"), "--config", str(config), *args],
@@ -85,7 +68,7 @@ def test_hostile_frames_are_counted_and_never_move_the_base(lcm_py_types, udpm_u
     t = lcm_py_types
     config = _config(tmp_path, udpm_url, can_port)
     listen = Listener(
-        udpm_url, t, {"LOOKAROUND_ODOM": t.odometry_t, "LOOKAROUND_CAN_ODOMETRY_STATUS": t.status_t}
+        udpm_url, {"LOOKAROUND_ODOM": t.odometry_t, "LOOKAROUND_CAN_ODOMETRY_STATUS": t.status_t}
     )
     driver = _driver(config)
     bus = can.Bus(interface="udp_multicast", channel=GROUP, port=can_port)
@@ -176,12 +159,10 @@ def test_a_recorded_log_is_replayed_at_its_pace_on_the_host_clock(lcm_py_types, 
                 )
             )
     config = _config(tmp_path, udpm_url, 43199)
-    listen = Listener(udpm_url, t, {"LOOKAROUND_ODOM": t.odometry_t})
+    listen = Listener(udpm_url, {"LOOKAROUND_ODOM": t.odometry_t})
     started = time.time()
     driver = _driver(config, "--log", str(log))
-    while driver.poll() is None and time.time() - started < 20:
-        listen.pump(0.1)
-    listen.pump(0.3)
+    listen.until_exit(driver, seconds=20, then=0.3)
     _, err = driver.communicate(timeout=10)
     assert driver.returncode == 0, err
     odometry = listen.got["LOOKAROUND_ODOM"]
@@ -244,7 +225,6 @@ def test_the_simulators_robot_through_can_into_the_daemon(
     config = _config(tmp_path, udpm_url, can_port, initial_pose=start, max_wheel_speed_m_s=15.0)
     listen = Listener(
         udpm_url,
-        t,
         {"SIM_TRUTH_ODOM": t.odometry_t, "LOOKAROUND_ODOM": t.odometry_t, "LOOKAROUND_STATUS": t.status_t},
     )
     procs = {
@@ -281,9 +261,7 @@ def test_the_simulators_robot_through_can_into_the_daemon(
             text=True,
         )
         procs["sim"] = sim
-        while sim.poll() is None:
-            listen.pump(0.2)
-        listen.pump(2.5)
+        listen.until_exit(sim, seconds=120, then=2.5)
         assert sim.returncode == 0, sim.stderr.read()
         assert procs["sim-can"].wait(timeout=10) == 0, "sim-can stops once the simulator is silent"
     finally:

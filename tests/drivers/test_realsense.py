@@ -2,15 +2,14 @@
 known depth and colour, no hardware): every frame it publishes is, byte for byte, the one recorded, with the
 recording's intrinsics, depth scale and spacing, on the host clock."""
 
-import select
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-import lcm
 import numpy as np
-import pyrealsense2 as rs
+from lcm_listener import Listener
+from lookaround_drivers.realsense_recording import record
 
 BIN = Path(sys.executable).parent
 W, H, N = 64, 48, 12
@@ -25,78 +24,23 @@ def _images(k):
 
 
 def _record(path):
-    """N frame pairs, 1/30 s apart on the device's clock, through a software device into a recording."""
-    device = rs.software_device()
-    sensors, profiles = {}, {}
-    for name, stream, fmt, bpp, uid in (
-        ("Depth", rs.stream.depth, rs.format.z16, 2, 0),
-        ("Color", rs.stream.color, rs.format.rgb8, 3, 1),
-    ):
-        intr = rs.intrinsics()
-        intr.width, intr.height, intr.fx, intr.fy, intr.ppx, intr.ppy = W, H, FX, FY, CX, CY
-        intr.model, intr.coeffs = rs.distortion.none, [0.0] * 5
-        vs = rs.video_stream()
-        vs.type, vs.index, vs.uid, vs.width, vs.height, vs.fps, vs.bpp, vs.fmt = (
-            stream,
-            0,
-            uid,
-            W,
-            H,
-            30,
-            bpp,
-            fmt,
-        )
-        vs.intrinsics = intr
-        sensors[name] = device.add_sensor(name)
-        profiles[name] = sensors[name].add_video_stream(vs)
-    sensors["Depth"].add_read_only_option(rs.option.depth_units, 0.001)
-    identity = rs.extrinsics()
-    identity.rotation, identity.translation = [1, 0, 0, 0, 1, 0, 0, 0, 1], [0, 0, 0]
-    profiles["Depth"].register_extrinsics_to(profiles["Color"], identity)
-    recorder = rs.recorder(str(path), device)
-    queue = rs.frame_queue(100)
-    for name in sensors:
-        sensors[name].open(profiles[name])
-        sensors[name].start(queue)
-    for k in range(N):
-        depth, color = _images(k)
-        for name, pixels, bpp in (("Depth", depth, 2), ("Color", color, 3)):
-            f = rs.software_video_frame()
-            f.pixels, f.stride, f.bpp = pixels, W * bpp, bpp
-            f.timestamp, f.domain, f.frame_number = (
-                1000.0 + k * 1000 / 30,
-                rs.timestamp_domain.hardware_clock,
-                k,
-            )
-            f.profile = profiles[name].as_video_stream_profile()
-            sensors[name].on_video_frame(f)
-        time.sleep(0.04)
-    for s in sensors.values():
-        s.stop()
-        s.close()
-    del recorder
+    """N frame pairs, 1/30 s apart on the device's clock, into a recording."""
+    record(path, (_images(k) for k in range(N)), fx=FX, fy=FY, cx=CX, cy=CY)
 
 
 def test_a_recording_is_published_frame_for_frame(lcm_py_types, udpm_url, tmp_path):
     t = lcm_py_types
     recording = tmp_path / "walk.db3"
     _record(recording)
-    lc = lcm.LCM(udpm_url)
-    got = []
-    sub = lc.subscribe("LOOKAROUND_RGBD", lambda _c, data: got.append(t.rgbd_frame_t.decode(data)))
-    sub.set_queue_capacity(1000)
+    listen = Listener(udpm_url, {"LOOKAROUND_RGBD": t.rgbd_frame_t})
     started = time.time()
     driver = subprocess.Popen(
         [str(BIN / "lookaround-realsense"), "--file", str(recording), "--url", udpm_url],
         stderr=subprocess.PIPE,
         text=True,
     )
-    while driver.poll() is None and time.time() - started < 30:
-        if select.select([lc.fileno()], [], [], 0.05)[0]:
-            lc.handle()
-    for _ in range(20):
-        if select.select([lc.fileno()], [], [], 0.05)[0]:
-            lc.handle()
+    listen.until_exit(driver)
+    got = listen.got["LOOKAROUND_RGBD"]
     _, err = driver.communicate(timeout=10)
     assert driver.returncode == 0, err
     assert "the recording" in err and str(recording) in err, err

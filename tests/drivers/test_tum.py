@@ -3,14 +3,13 @@ depth.txt, groundtruth.txt): every frame and pose published exactly as written, 
 pairs them, at the recorded pace on the host clock."""
 
 import math
-import select
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-import lcm
 import numpy as np
+from lcm_listener import Listener
 from lookaround_drivers.tum import base_pose
 from PIL import Image
 
@@ -52,11 +51,8 @@ def _write_sequence(root: Path):
 def test_a_tum_sequence_is_published_exactly_at_its_pace(lcm_py_types, udpm_url, tmp_path):
     t = lcm_py_types
     frames, truth = _write_sequence(tmp_path / "seq")
-    lc = lcm.LCM(udpm_url)
-    got = {"LOOKAROUND_RGBD": [], "LOOKAROUND_ODOM": []}
-    for channel, cls in (("LOOKAROUND_RGBD", t.rgbd_frame_t), ("LOOKAROUND_ODOM", t.odometry_t)):
-        sub = lc.subscribe(channel, lambda ch, data, cls=cls: got[ch].append(cls.decode(data)))
-        sub.set_queue_capacity(1000)
+    listen = Listener(udpm_url, {"LOOKAROUND_RGBD": t.rgbd_frame_t, "LOOKAROUND_ODOM": t.odometry_t})
+    got = listen.got
     started = time.time()
     extrinsic = "0.1,0,0.9,-0.5,0.5,-0.5,0.5"  # a level camera 0.9 m up, 10 cm ahead of the base
     driver = subprocess.Popen(
@@ -73,12 +69,7 @@ def test_a_tum_sequence_is_published_exactly_at_its_pace(lcm_py_types, udpm_url,
         stderr=subprocess.PIPE,
         text=True,
     )
-    while driver.poll() is None and time.time() - started < 30:
-        if select.select([lc.fileno()], [], [], 0.05)[0]:
-            lc.handle()
-    for _ in range(20):
-        if select.select([lc.fileno()], [], [], 0.02)[0]:
-            lc.handle()
+    listen.until_exit(driver, then=0.4)
     _, err = driver.communicate(timeout=10)
     assert driver.returncode == 0, err
     assert time.time() - started > 0.45, "the 0.49 s of the sequence took its time"

@@ -18,64 +18,28 @@ from pathlib import Path
 import lcm
 import lookaround_lcm_types
 import numpy as np
-import pyrealsense2 as rs
+from lookaround_drivers.realsense_recording import record
 
 W, H = 640, 480
 URL = "udpm://239.255.76.67:7690?ttl=0&recv_buf_size=16777216"
 
 
-def record(path: Path, frames: int) -> None:
-    device = rs.software_device()
-    sensors, profiles = {}, {}
-    for name, stream, fmt, bpp, uid in (
-        ("Depth", rs.stream.depth, rs.format.z16, 2, 0),
-        ("Color", rs.stream.color, rs.format.rgb8, 3, 1),
-    ):
-        intr = rs.intrinsics()
-        intr.width, intr.height, intr.fx, intr.fy, intr.ppx, intr.ppy = W, H, 390.0, 390.0, 319.5, 239.5
-        intr.model, intr.coeffs = rs.distortion.none, [0.0] * 5
-        vs = rs.video_stream()
-        vs.type, vs.index, vs.uid, vs.width, vs.height, vs.fps, vs.bpp, vs.fmt = (
-            stream,
-            0,
-            uid,
-            W,
-            H,
-            30,
-            bpp,
-            fmt,
-        )
-        vs.intrinsics = intr
-        sensors[name] = device.add_sensor(name)
-        profiles[name] = sensors[name].add_video_stream(vs)
-    sensors["Depth"].add_read_only_option(rs.option.depth_units, 0.001)
-    ext = rs.extrinsics()
-    ext.rotation, ext.translation = [1, 0, 0, 0, 1, 0, 0, 0, 1], [0.015, 0, 0]  # a D4xx-like 15 mm baseline
-    profiles["Depth"].register_extrinsics_to(profiles["Color"], ext)
-    recorder = rs.recorder(str(path), device)
-    queue = rs.frame_queue(100)
-    for name in sensors:
-        sensors[name].open(profiles[name])
-        sensors[name].start(queue)
+def _record(path: Path, frames: int) -> None:
     rng = np.random.default_rng(0)
     images = [
         (rng.integers(500, 4000, (H, W), dtype=np.uint16), rng.integers(0, 255, (H, W, 3), dtype=np.uint8))
         for _ in range(4)
     ]
-    started = time.monotonic()
-    for k in range(frames):
-        depth, color = images[k % len(images)]
-        for name, pixels, bpp in (("Depth", depth, 2), ("Color", color, 3)):
-            f = rs.software_video_frame()
-            f.pixels, f.stride, f.bpp = pixels, W * bpp, bpp
-            f.timestamp, f.domain, f.frame_number = k * 1000 / 30, rs.timestamp_domain.hardware_clock, k
-            f.profile = profiles[name].as_video_stream_profile()
-            sensors[name].on_video_frame(f)
-        time.sleep(max(0.0, started + (k + 1) / 30 - time.monotonic()))  # recorded at the stamps' pace
-    for s in sensors.values():
-        s.stop()
-        s.close()
-    del recorder
+    # A D4xx-like 15 mm depth-to-colour baseline, so the driver runs rs.align.
+    record(
+        path,
+        (images[k % 4] for k in range(frames)),
+        fx=390.0,
+        fy=390.0,
+        cx=319.5,
+        cy=239.5,
+        depth_to_color_m=(0.015, 0.0, 0.0),
+    )
 
 
 def main() -> None:
@@ -85,7 +49,7 @@ def main() -> None:
     types = lookaround_lcm_types.load()
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.db3"
-        record(path, n)
+        _record(path, n)
         lc = lcm.LCM(URL)
         arrivals, statuses = [], []
         lc.subscribe(

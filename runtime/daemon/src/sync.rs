@@ -569,7 +569,6 @@ impl Synchroniser {
         self.odometry.push_back((stamp_ns, pose));
     }
 
-    /// A new frame history: what waits belongs to the old one and goes, counted as out of order.
     /// Whether `frame`'s number is in step with its stamp among the frames passed on and pending: the
     /// newest frame stamped before it and the oldest stamped after it must bracket it (see [`in_step`]).
     fn numbered_in_step(&self, frame: &RgbdFrame) -> bool {
@@ -589,6 +588,7 @@ impl Synchroniser {
         before_ok && after_ok
     }
 
+    /// A new frame history: what waits belongs to the old one and goes, counted as out of order.
     fn restart_frames(&mut self) {
         for _ in self.frames.drain(..) {
             self.counters.count(DropReason::FrameOutOfOrder);

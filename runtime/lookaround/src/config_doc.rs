@@ -19,7 +19,7 @@ pub fn documented_defaults() -> anyhow::Result<String> {
     let root = schema.as_value();
     let values = toml::Value::try_from(Config::default()).context("the defaults do not serialise")?;
     let mut out = Out::default();
-    out.comment(describe(root), "");
+    out.comment(describe(root));
     let defs = root.get("$defs").unwrap_or(&Json::Null);
     let writer = Writer { defs };
     writer.table(&mut out, &[], root, values.as_table(), false)?;
@@ -34,11 +34,10 @@ struct Out {
 }
 
 impl Out {
-    /// A doc text as comment lines (`prefix` before each), without the fences that make it a code block
-    /// in rustdoc.
-    fn comment(&mut self, text: &str, prefix: &str) {
+    /// A doc text as comment lines, without the fences that make it a code block in rustdoc.
+    fn comment(&mut self, text: &str) {
         for line in text.lines().filter(|l| !l.starts_with("```")) {
-            let line = format!("{prefix}# {line}");
+            let line = format!("# {line}");
             self.text.push_str(line.trim_end());
             self.text.push('\n');
         }
@@ -121,7 +120,7 @@ impl Writer<'_> {
                 if path.is_empty() {
                     out.line(RULE);
                 }
-                out.comment(description, "");
+                out.comment(description);
                 let commented = commented || value.is_none();
                 self.table(
                     out,
@@ -131,7 +130,7 @@ impl Writer<'_> {
                     commented,
                 )?;
             } else {
-                out.comment(description, "");
+                out.comment(description);
                 match values.get(key) {
                     Some(value) => out.line(&format!("{prefix}{key} = {}", render(value))),
                     None => {
@@ -170,21 +169,7 @@ fn schema_defaults(schema: &Json) -> anyhow::Result<toml::Table> {
 }
 
 fn json_to_toml(value: &Json) -> anyhow::Result<toml::Value> {
-    Ok(match value {
-        Json::Bool(b) => toml::Value::Boolean(*b),
-        Json::Number(n) => match n.as_i64() {
-            Some(i) => toml::Value::Integer(i),
-            None => toml::Value::Float(n.as_f64().context("a number TOML cannot hold")?),
-        },
-        Json::String(s) => toml::Value::String(s.clone()),
-        Json::Array(items) => toml::Value::Array(items.iter().map(json_to_toml).collect::<Result<_, _>>()?),
-        Json::Object(map) => toml::Value::Table(
-            map.iter()
-                .map(|(k, v)| Ok((k.clone(), json_to_toml(v)?)))
-                .collect::<anyhow::Result<_>>()?,
-        ),
-        Json::Null => bail!("null has no TOML form"),
-    })
+    toml::Value::try_from(value).with_context(|| format!("{value} has no TOML form"))
 }
 
 /// A value as TOML writes it, with large integers grouped in thousands (`67_108_864`).
