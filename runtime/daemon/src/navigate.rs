@@ -272,16 +272,26 @@ impl Navigator {
         let j0 = ((centre.y_m - view.min_xy_m[1]) / view.cell_m).floor() as i64 - side as i64 / 2;
         let n = view.side as i64;
         let mut cells = Vec::with_capacity(side * side);
+        // Row by row: the window's columns that fall on the map, and unknown either side of them.
+        let (i_lo, i_hi) = (i0.clamp(0, n), (i0 + side as i64).clamp(0, n));
         for j in j0..j0 + side as i64 {
-            for i in i0..i0 + side as i64 {
-                cells.push(match view.get(i, j) {
-                    Some(CELL_FREE) => Cell::Free,
-                    Some(CELL_OCCUPIED) => Cell::Occupied,
-                    // Unknown, but the robot has stood within assume_free_radius_m of it.
-                    Some(_) if self.assumed_free[(j * n + i) as usize] => Cell::Free,
-                    _ => Cell::Unknown,
-                });
+            if !(0..n).contains(&j) || i_lo >= i_hi {
+                cells.resize(cells.len() + side, Cell::Unknown);
+                continue;
             }
+            let row = (j * n) as usize;
+            let (lo, hi) = (row + i_lo as usize, row + i_hi as usize);
+            cells.resize(cells.len() + (i_lo - i0) as usize, Cell::Unknown);
+            cells.extend(view.state[lo..hi].iter().zip(&self.assumed_free[lo..hi]).map(
+                |(&state, &assumed_free)| match state {
+                    CELL_FREE => Cell::Free,
+                    CELL_OCCUPIED => Cell::Occupied,
+                    // Unknown, but the robot has stood within assume_free_radius_m of it.
+                    _ if assumed_free => Cell::Free,
+                    _ => Cell::Unknown,
+                },
+            ));
+            cells.resize(cells.len() + (i0 + side as i64 - i_hi) as usize, Cell::Unknown);
         }
         let origin = Point2::new(
             view.min_xy_m[0] + i0 as f64 * view.cell_m,

@@ -17,6 +17,7 @@ const DIAGONAL: u64 = 14_143;
 #[derive(Debug, Clone)]
 pub struct DistanceField {
     geometry: GridGeometry,
+    /// Per cell, 1 + its cost ([`Growth`]'s encoding: 0 is not reached).
     cost: Vec<u64>,
     start: CellIx,
 }
@@ -25,17 +26,68 @@ impl DistanceField {
     /// The field from `start` (its cell, or the escape cell when the start is too close to an obstacle).
     pub fn new(planner: &Planner, start: Point2) -> Result<Self, PlanError> {
         let (start, _) = planner.start_cell(start)?;
-        let g = *planner.geometry();
-        let traversable = planner.traversable();
-        let mut cost = vec![u64::MAX; g.len()];
+        let mut growth = Growth::new(planner, start);
+        while growth.settle_next().is_some() {}
+        Ok(Self {
+            geometry: *planner.geometry(),
+            cost: growth.cost,
+            start,
+        })
+    }
+
+    /// The cell the field was grown from.
+    pub fn start_cell(&self) -> CellIx {
+        self.start
+    }
+
+    /// Travel distance to a cell in metres, `None` when unreachable or outside.
+    pub fn distance_m(&self, cell: CellIx) -> Option<f64> {
+        if cell.0 >= self.geometry.width || cell.1 >= self.geometry.height {
+            return None;
+        }
+        let c = self.cost[self.geometry.index(cell)];
+        (c != 0).then(|| metres(c - 1, self.geometry.resolution_m))
+    }
+}
+
+/// A Dijkstra from one traversable cell, grown one settled cell at a time, so a caller can stop it once
+/// what it still wants lies farther than anything it could use (the frontier picker does).
+pub(crate) struct Growth<'a> {
+    geometry: GridGeometry,
+    traversable: &'a [bool],
+    /// Per cell, 1 + the best cost found so far, 0 while not reached: zeroed memory, so the pages of cells
+    /// a short search never reaches are never touched (the window is a quarter of a million cells).
+    cost: Vec<u64>,
+    heap: BinaryHeap<Reverse<(u64, u32)>>,
+}
+
+impl<'a> Growth<'a> {
+    /// The search from `start`, a traversable cell of `planner`'s grid.
+    pub(crate) fn new(planner: &'a Planner, start: CellIx) -> Self {
+        let geometry = *planner.geometry();
+        let mut cost = vec![0u64; geometry.len()];
         let mut heap = BinaryHeap::new();
-        let s = g.index(start);
-        cost[s] = 0;
-        heap.push(Reverse((0u64, s)));
+        let s = geometry.index(start);
+        cost[s] = 1;
+        heap.push(Reverse((0, s as u32)));
+        Self {
+            geometry,
+            traversable: planner.traversable(),
+            cost,
+            heap,
+        }
+    }
+
+    /// The next cell whose distance is final, with that distance in metres (cells come in order of
+    /// distance); `None` once every reachable cell is settled.
+    pub(crate) fn settle_next(&mut self) -> Option<(usize, f64)> {
+        let g = self.geometry;
         let (w, h) = (g.width as i64, g.height as i64);
+        let traversable = self.traversable;
         let ok = |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && traversable[(y * w + x) as usize];
-        while let Some(Reverse((c, i))) = heap.pop() {
-            if c > cost[i] {
+        while let Some(Reverse((c, i))) = self.heap.pop() {
+            let i = i as usize;
+            if c + 1 > self.cost[i] {
                 continue;
             }
             let (x, y) = ((i % g.width) as i64, (i / g.width) as i64);
@@ -54,33 +106,21 @@ impl DistanceField {
                     };
                     let j = ((y + dy) * w + x + dx) as usize;
                     let next = c + step;
-                    if next < cost[j] {
-                        cost[j] = next;
-                        heap.push(Reverse((next, j)));
+                    if self.cost[j] == 0 || next + 1 < self.cost[j] {
+                        self.cost[j] = next + 1;
+                        self.heap.push(Reverse((next, j as u32)));
                     }
                 }
             }
+            return Some((i, metres(c, g.resolution_m)));
         }
-        Ok(Self {
-            geometry: g,
-            cost,
-            start,
-        })
+        None
     }
+}
 
-    /// The cell the field was grown from.
-    pub fn start_cell(&self) -> CellIx {
-        self.start
-    }
-
-    /// Travel distance to a cell in metres, `None` when unreachable or outside.
-    pub fn distance_m(&self, cell: CellIx) -> Option<f64> {
-        if cell.0 >= self.geometry.width || cell.1 >= self.geometry.height {
-            return None;
-        }
-        let c = self.cost[self.geometry.index(cell)];
-        (c != u64::MAX).then(|| c as f64 / STRAIGHT as f64 * self.geometry.resolution_m)
-    }
+/// A cost in the field's integer units as metres.
+fn metres(cost: u64, resolution_m: f64) -> f64 {
+    cost as f64 / STRAIGHT as f64 * resolution_m
 }
 
 #[cfg(test)]

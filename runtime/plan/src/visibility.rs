@@ -69,7 +69,7 @@ pub(crate) fn segment_clear(g: &GridGeometry, traversable: &[bool], a: [f64; 2],
 /// a disc inflation would not.
 fn corner_nodes(grid: &Grid, traversable: &[bool], labels: &[u32], rules: &NodeRules) -> (Vec<Node>, usize) {
     let g = *grid.geometry();
-    let (w, h) = (g.width, g.height);
+    let w = g.width;
     let cells = grid.cells();
     let free = |x: i64, y: i64| g.contains(x, y) && cells[y as usize * w + x as usize] == Cell::Free;
     let reach_cells = (rules.radius_m + rules.corner_offset_m).max(0.0) / g.resolution_m;
@@ -77,12 +77,15 @@ fn corner_nodes(grid: &Grid, traversable: &[bool], labels: &[u32], rules: &NodeR
     let k_first = reach_cells.ceil() as i64 + 1;
     let k_last = k_first + 2;
     let mut found: Vec<(usize, u8)> = Vec::new();
-    for y in 0..h as i64 {
-        for x in 0..w as i64 {
-            // Fast path: a corner cell is non-free with a free neighbour along x.
-            if free(x, y) || !(free(x - 1, y) || free(x + 1, y)) {
+    for (y, row) in cells.chunks_exact(w).enumerate() {
+        let y = y as i64;
+        for xu in 0..w {
+            // Fast path, over the row's slice: a corner cell is non-free with a free neighbour along x.
+            let free_at = |x: usize| row[x] == Cell::Free;
+            if free_at(xu) || !((xu > 0 && free_at(xu - 1)) || (xu + 1 < w && free_at(xu + 1))) {
                 continue;
             }
+            let x = xu as i64;
             for (bit, &(dx, dy)) in DIAGONALS.iter().enumerate() {
                 if !(free(x + dx, y) && free(x, y + dy) && free(x + dx, y + dy)) {
                     continue;
