@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ConfigError, PlanError};
 use crate::geodesic::Growth;
-use crate::grid::{Cell, CellIx, Grid, GridGeometry, Point2, Pose2};
+use crate::grid::{Cell, CellIx, CellRect, Grid, GridGeometry, Point2, Pose2};
 use crate::planner::Planner;
 
 /// How frontier goals are chosen.
@@ -98,11 +98,16 @@ pub struct FrontierGoal {
 /// an unknown 4-neighbour; outside the grid counts as unknown, as it does for the planner.
 pub fn frontier_clusters(grid: &Grid) -> Vec<FrontierCluster> {
     let g = *grid.geometry();
-    let frontier = frontier_mask(grid);
+    let Some(known) = grid.known_bounds() else {
+        return Vec::new();
+    };
+    let frontier = frontier_mask(grid, known);
     let mut seen = vec![false; g.len()];
     let mut clusters = Vec::new();
     let mut stack = Vec::new();
-    for seed in 0..g.len() {
+    // Frontier cells are free, so they lie in what has been seen; seeds in scan order.
+    let seeds = (known.y0..known.y1).flat_map(|y| (known.x0..known.x1).map(move |x| y * g.width + x));
+    for seed in seeds {
         if !frontier[seed] || seen[seed] {
             continue;
         }
@@ -150,14 +155,14 @@ pub fn frontier_clusters(grid: &Grid) -> Vec<FrontierCluster> {
     clusters
 }
 
-/// Per cell, whether it is a frontier cell, row by row over slices (one pass, no per-cell bounds checks
-/// of the neighbours: a replan runs it over the whole window).
-fn frontier_mask(grid: &Grid) -> Vec<bool> {
+/// Per cell, whether it is a frontier cell, row by row over slices (no per-cell bounds checks of the
+/// neighbours) and only over `known`, the rectangle outside which every cell is unknown.
+fn frontier_mask(grid: &Grid, known: CellRect) -> Vec<bool> {
     let g = *grid.geometry();
     let (w, h) = (g.width, g.height);
     let cells = grid.cells();
     let mut frontier = vec![false; w * h];
-    for y in 0..h {
+    for y in known.y0..known.y1 {
         let row = &cells[y * w..(y + 1) * w];
         let out = &mut frontier[y * w..(y + 1) * w];
         if y == 0 || y + 1 == h {
@@ -167,7 +172,7 @@ fn frontier_mask(grid: &Grid) -> Vec<bool> {
             continue;
         }
         let (below, above) = (&cells[(y - 1) * w..y * w], &cells[(y + 1) * w..(y + 2) * w]);
-        for x in 0..w {
+        for x in known.x0..known.x1 {
             out[x] = row[x] == Cell::Free
                 && (x == 0
                     || x + 1 == w

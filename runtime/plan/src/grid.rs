@@ -134,10 +134,71 @@ impl GridGeometry {
 }
 
 /// A top-down grid: per cell free, occupied or unknown, row-major with row 0 at the smallest y.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Grid {
     geometry: GridGeometry,
     cells: Vec<Cell>,
+    /// A rectangle holding every cell that is not unknown (the smallest at construction; [`Grid::set`] only
+    /// grows it); `None` while every cell is unknown.
+    known: Option<CellRect>,
+}
+
+impl PartialEq for Grid {
+    fn eq(&self, other: &Self) -> bool {
+        self.geometry == other.geometry && self.cells == other.cells
+    }
+}
+
+/// A half-open rectangle of cells: columns `x0..x1`, rows `y0..y1`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CellRect {
+    pub x0: usize,
+    pub y0: usize,
+    pub x1: usize,
+    pub y1: usize,
+}
+
+impl CellRect {
+    /// Grown by `margin` cells on every side, within a grid of `width` × `height`.
+    pub fn grown(self, margin: usize, width: usize, height: usize) -> Self {
+        Self {
+            x0: self.x0.saturating_sub(margin),
+            y0: self.y0.saturating_sub(margin),
+            x1: (self.x1 + margin).min(width),
+            y1: (self.y1 + margin).min(height),
+        }
+    }
+
+    /// Columns, rows.
+    pub fn size(&self) -> (usize, usize) {
+        (self.x1 - self.x0, self.y1 - self.y0)
+    }
+}
+
+/// The smallest rectangle holding every cell of `cells` (row-major, `width` wide) that is not unknown.
+fn known_bounds(cells: &[Cell], width: usize) -> Option<CellRect> {
+    let mut known: Option<CellRect> = None;
+    for (y, row) in cells.chunks_exact(width).enumerate() {
+        let Some(first) = row.iter().position(|&c| c != Cell::Unknown) else {
+            continue;
+        };
+        let last = row.iter().rposition(|&c| c != Cell::Unknown).unwrap_or(first);
+        known = Some(match known {
+            None => CellRect {
+                x0: first,
+                y0: y,
+                x1: last + 1,
+                y1: y + 1,
+            },
+            Some(r) => CellRect {
+                x0: r.x0.min(first),
+                y0: r.y0,
+                x1: r.x1.max(last + 1),
+                y1: y + 1,
+            },
+        });
+    }
+    known
 }
 
 impl Grid {
@@ -174,6 +235,7 @@ impl Grid {
         if !origin_m.is_finite() {
             return Err(GridError::Origin(origin_m.x_m, origin_m.y_m));
         }
+        let known = known_bounds(&cells, width);
         Ok(Self {
             geometry: GridGeometry {
                 width,
@@ -182,6 +244,7 @@ impl Grid {
                 origin_m,
             },
             cells,
+            known,
         })
     }
 
@@ -253,6 +316,13 @@ impl Grid {
         &self.cells
     }
 
+    /// A rectangle holding every cell that is not unknown, `None` when all are: the planner's passes
+    /// look only inside it (grown by what each pass needs), since everything outside is unknown, which
+    /// is never traversable, a corner or a frontier.
+    pub fn known_bounds(&self) -> Option<CellRect> {
+        self.known
+    }
+
     /// The cell at (ix, iy), `None` outside.
     pub fn get(&self, (ix, iy): CellIx) -> Option<Cell> {
         if ix < self.geometry.width && iy < self.geometry.height {
@@ -267,6 +337,20 @@ impl Grid {
         if ix < self.geometry.width && iy < self.geometry.height {
             let i = self.geometry.index((ix, iy));
             self.cells[i] = cell;
+            if cell != Cell::Unknown {
+                let here = CellRect {
+                    x0: ix,
+                    y0: iy,
+                    x1: ix + 1,
+                    y1: iy + 1,
+                };
+                self.known = Some(self.known.map_or(here, |r| CellRect {
+                    x0: r.x0.min(ix),
+                    y0: r.y0.min(iy),
+                    x1: r.x1.max(ix + 1),
+                    y1: r.y1.max(iy + 1),
+                }));
+            }
             true
         } else {
             false

@@ -14,6 +14,35 @@ use crate::grid::{Cell, Grid, GridGeometry};
 /// and then over a vertical window of ±radius rows, O(cells × radius).
 pub(crate) fn inflate(grid: &Grid, radius_m: f64) -> Vec<bool> {
     let g = *grid.geometry();
+    // Only what has been seen can be traversable: inflate the rectangle holding it, one unknown cell
+    // around it so none of it lies on the rectangle's edge (outside a grid counts as unknown, so the
+    // rectangle on its own inflates as the whole grid does).
+    let Some(known) = grid.known_bounds() else {
+        return vec![false; g.len()];
+    };
+    let r = known.grown(1, g.width, g.height);
+    if r.size() == (g.width, g.height) {
+        return inflate_whole(grid, radius_m);
+    }
+    let (rw, rh) = r.size();
+    let cells = grid.cells();
+    let part: Vec<Cell> = (r.y0..r.y1)
+        .flat_map(|y| cells[y * g.width + r.x0..y * g.width + r.x1].iter().copied())
+        .collect();
+    let Ok(part) = Grid::new(rw, rh, g.resolution_m, g.origin_m, part) else {
+        return inflate_whole(grid, radius_m);
+    };
+    let inflated = inflate_whole(&part, radius_m);
+    let mut traversable = vec![false; g.len()];
+    for (y, row) in (r.y0..r.y1).zip(inflated.chunks_exact(rw)) {
+        traversable[y * g.width + r.x0..y * g.width + r.x1].copy_from_slice(row);
+    }
+    traversable
+}
+
+/// [`inflate`] over every cell of `grid`.
+fn inflate_whole(grid: &Grid, radius_m: f64) -> Vec<bool> {
+    let g = *grid.geometry();
     let (w, h) = (g.width, g.height);
     let reach = radius_m.max(0.0) / g.resolution_m;
     let cells = grid.cells();
@@ -229,6 +258,40 @@ xxxxxxxxxxx";
                     })
             })
             .collect()
+    }
+
+    #[test]
+    fn a_seen_patch_in_unknown_space_matches_the_definition() {
+        // The seen part is inflated on its own rectangle; the answer must be the whole grid's.
+        let mut state = 777u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) as u32
+        };
+        for case in 0..60 {
+            let (w, h) = (8 + next() as usize % 30, 8 + next() as usize % 20);
+            let (pw, ph) = (1 + next() as usize % (w - 2), 1 + next() as usize % (h - 2));
+            let (px, py) = (next() as usize % (w - pw + 1), next() as usize % (h - ph + 1));
+            let mut grid = Grid::filled(w, h, 0.05, Point2::new(3.0, -1.0), Cell::Unknown).unwrap();
+            for y in py..py + ph {
+                for x in px..px + pw {
+                    let c = match next() % 10 {
+                        0 => Cell::Occupied,
+                        1 => Cell::Unknown,
+                        _ => Cell::Free,
+                    };
+                    grid.set((x, y), c);
+                }
+            }
+            let radius_m = f64::from(next() % 300) / 1000.0;
+            assert_eq!(
+                inflate(&grid, radius_m),
+                reference(&grid, radius_m),
+                "case {case}, patch {pw}×{ph} at ({px}, {py}) of {w}×{h}, radius {radius_m}"
+            );
+        }
     }
 
     #[test]

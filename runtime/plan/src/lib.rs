@@ -33,7 +33,7 @@ pub use frontier::{
 };
 pub use geodesic::DistanceField;
 pub use graph::{COST_UNITS_PER_M, WeightedGraph, edge_cost, heuristic_cost};
-pub use grid::{Cell, CellIx, Grid, GridGeometry, MAX_CELLS, Point2, Pose2};
+pub use grid::{Cell, CellIx, CellRect, Grid, GridGeometry, MAX_CELLS, Point2, Pose2};
 pub use line::supercover;
 pub use planner::{BuildStats, Path, Planner, PlannerConfig, RawPath, Search, polyline_length_m};
 pub use random::{RandomConfig, RandomGoals};

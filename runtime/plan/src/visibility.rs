@@ -2,7 +2,7 @@
 //! radius, and an edge wherever the straight segment between two nodes crosses only traversable cells.
 
 use crate::graph::{WeightedGraph, edge_cost};
-use crate::grid::{Cell, CellIx, Grid, GridGeometry};
+use crate::grid::{Cell, CellIx, CellRect, Grid, GridGeometry};
 use crate::line::supercover;
 
 /// The four diagonal directions, as bits of [`Node::directions`].
@@ -77,9 +77,13 @@ fn corner_nodes(grid: &Grid, traversable: &[bool], labels: &[u32], rules: &NodeR
     let k_first = reach_cells.ceil() as i64 + 1;
     let k_last = k_first + 2;
     let mut found: Vec<(usize, u8)> = Vec::new();
-    for (y, row) in cells.chunks_exact(w).enumerate() {
+    // A corner cell has a free neighbour: it lies within one cell of what has been seen.
+    let Some(seen) = grid.known_bounds().map(|r| r.grown(1, w, g.height)) else {
+        return (Vec::new(), 0);
+    };
+    for (y, row) in cells.chunks_exact(w).enumerate().take(seen.y1).skip(seen.y0) {
         let y = y as i64;
-        for xu in 0..w {
+        for xu in seen.x0..seen.x1 {
             // Fast path, over the row's slice: a corner cell is non-free with a free neighbour along x.
             let free_at = |x: usize| row[x] == Cell::Free;
             if free_at(xu) || !((xu > 0 && free_at(xu - 1)) || (xu + 1 < w && free_at(xu + 1))) {
@@ -100,7 +104,7 @@ fn corner_nodes(grid: &Grid, traversable: &[bool], labels: &[u32], rules: &NodeR
         }
     }
     let obstacle_corners = found.len();
-    let pocket = pocket_corners(&g, traversable, &found, rules);
+    let pocket = pocket_corners(&g, traversable, &found, rules, seen);
     let corners = obstacle_corners + pocket.len();
     // Obstacle-corner nodes first, so a bucket shared with a pocket corner keeps the better-placed node.
     found.extend(pocket);
@@ -124,6 +128,7 @@ fn pocket_corners(
     traversable: &[bool],
     obstacle: &[(usize, u8)],
     rules: &NodeRules,
+    seen: CellRect,
 ) -> Vec<(usize, u8)> {
     let (w, h) = (g.width as i64, g.height as i64);
     let ok = |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && traversable[(y * w + x) as usize];
@@ -150,7 +155,8 @@ fn pocket_corners(
     };
     let mut out = Vec::new();
     let all_ok = vec![true; g.width];
-    for y in 0..h {
+    // Pocket corners are traversable cells, and those lie in what has been seen.
+    for y in seen.y0 as i64..seen.y1 as i64 {
         let row = |yy: i64| {
             if yy >= 0 && yy < h {
                 &traversable[yy as usize * g.width..(yy as usize + 1) * g.width]
@@ -159,7 +165,7 @@ fn pocket_corners(
             }
         };
         let (below, here, above) = (row(y - 1), row(y), row(y + 1));
-        for x in 0..w {
+        for x in seen.x0 as i64..seen.x1 as i64 {
             let xu = x as usize;
             if !here[xu] {
                 continue;
