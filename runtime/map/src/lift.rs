@@ -99,7 +99,7 @@ pub fn floor_i64(x: f64) -> i64 {
 }
 
 /// Per-frame constants for lifting pixels to world points.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Lifter {
     r0: Vector3<f64>,
     r1: Vector3<f64>,
@@ -109,6 +109,9 @@ pub struct Lifter {
     scale: f64,
     min_units: u32,
     max_units: u32,
+    /// `(u - cx) / fx` of every column `u` of the depth image: the same value [`Lifter::point`] would
+    /// compute, divided once per frame instead of once per pixel.
+    column_terms: Vec<f64>,
 }
 
 impl Lifter {
@@ -135,6 +138,7 @@ impl Lifter {
             scale,
             min_units,
             max_units,
+            column_terms: (0..depth.width).map(|u| (f64::from(u) - k.cx) / k.fx).collect(),
         }
     }
 
@@ -152,7 +156,11 @@ impl Lifter {
             return None;
         }
         let z = f64::from(units) * self.scale;
-        let dir = self.r0 * ((f64::from(u) - self.k.cx) / self.k.fx) + row_base;
+        let column = match self.column_terms.get(u as usize) {
+            Some(&c) => c,
+            None => (f64::from(u) - self.k.cx) / self.k.fx,
+        };
+        let dir = self.r0 * column + row_base;
         Some(self.t + dir * z)
     }
 
