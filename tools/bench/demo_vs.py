@@ -64,6 +64,8 @@ def main() -> int:
                     p99 = statistics.median(r[name]["p99"] for r in runs[key])
                     worst = max(r[name]["p99"] for r in runs[key])
                     figures.append(f"{name[:-3]} p50 {p50:.1f} / p99 {p99:.1f} (worst {worst:.1f}) ms")
+                rate = statistics.median(r["steps"] / r["seconds"] for r in runs[key])
+                figures.append(f"{rate:.1f} steps/s")
                 print(f"  {key} {getattr(args, key)}: " + "; ".join(figures))
             a, b = runs["a"][0], runs["b"][0]
             diffs = [k for k in SAME if a[k] != b[k]]

@@ -37,6 +37,33 @@ pub struct Material {
     pub pattern_scale_m: f64,
 }
 
+/// `x.floor() as i64` for every `x` (saturating, NaN to 0) without the libm call baseline x86-64 makes
+/// for `floor` (no SSE4.1): the albedo of every pixel takes up to three.
+#[inline]
+pub(crate) fn floor_i64(x: f64) -> i64 {
+    let i = x as i64;
+    i.saturating_sub(i64::from((i as f64) > x))
+}
+
+/// `x.round()` (halves away from zero) for every `x`, without the libm call for the finite values
+/// below 2^52 in magnitude, the only ones with a fraction.
+#[inline]
+pub(crate) fn round_f64(x: f64) -> f64 {
+    if !(x.abs() < 4_503_599_627_370_496.0) {
+        return x.round();
+    }
+    let t = x as i64 as f64; // towards zero; `x - t` is exact here
+    let f = x - t;
+    let r = if f >= 0.5 {
+        t + 1.0
+    } else if f <= -0.5 {
+        t - 1.0
+    } else {
+        t
+    };
+    r.copysign(x) // −0.3 rounds to −0.0, as `round` does
+}
+
 impl Material {
     /// The albedo (0..1 per channel) at world point `p`.
     #[must_use]
@@ -47,22 +74,21 @@ impl Material {
         match self.pattern {
             Pattern::Plain => base,
             Pattern::Stripes => {
-                if ((p[2] * inv).floor() as i64) & 1 == 0 {
+                if (floor_i64(p[2] * inv)) & 1 == 0 {
                     base
                 } else {
                     accent
                 }
             }
             Pattern::Checker => {
-                let k =
-                    (p[0] * inv).floor() as i64 + (p[1] * inv).floor() as i64 + (p[2] * inv).floor() as i64;
+                let k = floor_i64(p[0] * inv) + floor_i64(p[1] * inv) + floor_i64(p[2] * inv);
                 if k & 1 == 0 { base } else { accent }
             }
             Pattern::Speckle => {
                 let h = rng::hash(&[
-                    (p[0] * inv).floor() as i64 as u64,
-                    (p[1] * inv).floor() as i64 as u64,
-                    (p[2] * inv).floor() as i64 as u64,
+                    floor_i64(p[0] * inv) as u64,
+                    floor_i64(p[1] * inv) as u64,
+                    floor_i64(p[2] * inv) as u64,
                 ]);
                 let f = 0.8 + 0.4 * rng::unit(h) as f32;
                 base.map(|c| (c * f).min(1.0))
@@ -283,6 +309,54 @@ pub fn hsv(hue_deg: f64, s: f64, v: f64) -> [u8; 3] {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn floor_and_round_without_libm_are_std_s_own() {
+        let mut values = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            -2.5,
+            0.49999999999999994,
+            -0.49999999999999994,
+            1e-300,
+            -1e-300,
+            3.0,
+            -3.0,
+            4_503_599_627_370_495.5,
+            -4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            9.3e18,
+            -9.3e18,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            f64::MAX,
+            f64::MIN,
+            f64::MIN_POSITIVE,
+            f64::EPSILON,
+        ];
+        let mut state = 99u64;
+        for _ in 0..100_000 {
+            state = rng::mix64(state);
+            let scale = [1e-3, 1.0, 255.0, 4e4, 1e12][(state % 5) as usize];
+            values.push((rng::unit(state) - 0.5) * 2.0 * scale);
+        }
+        for x in values {
+            assert_eq!(floor_i64(x), x.floor() as i64, "floor of {x:e}");
+            let (got, want) = (round_f64(x), x.round());
+            assert!(
+                got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                "round of {x:e}: {got} vs {want}"
+            );
+        }
+    }
     use super::*;
 
     #[test]

@@ -11,7 +11,7 @@
 //! pixel count and the *amodal* pixel count (pixels the object would cover with nothing in front),
 //! which the detector needs for its visible fraction.
 
-use crate::appearance::{Material, StructureAppearance};
+use crate::appearance::{Material, StructureAppearance, round_f64};
 use crate::camera::{CameraConfig, Intrinsics};
 use crate::geometry::{Pose2, PreparedFootprint};
 use crate::rng;
@@ -406,7 +406,7 @@ impl Renderer {
                 }
                 frame.depth_z16[px] = if z_out >= camera.min_depth_m.max(1e-6) && z_out <= camera.max_depth_m
                 {
-                    (z_out * scale).round().clamp(1.0, f64::from(u16::MAX)) as u16
+                    round_f64(z_out * scale).clamp(1.0, f64::from(u16::MAX)) as u16
                 } else {
                     0
                 };
