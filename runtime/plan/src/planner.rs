@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ConfigError, PlanError};
 use crate::graph::{edge_cost, heuristic_cost};
-use crate::grid::{Cell, CellIx, Grid, GridGeometry, Point2, Pose2};
+use crate::grid::{Cell, CellIx, CellRect, Grid, GridGeometry, Point2, Pose2};
 use crate::inflate::{inflate, label_components};
 use crate::line::supercover;
 use crate::smooth::{Smoothing, SmoothingConfig, smooth};
@@ -166,6 +166,8 @@ pub struct Planner {
     free: Vec<bool>,
     traversable: Vec<bool>,
     labels: Vec<u32>,
+    /// The grid's [`Grid::known_bounds`] (empty when none): every traversable cell lies in it.
+    known: CellRect,
     visibility: VisibilityGraph,
     stats: BuildStats,
 }
@@ -198,12 +200,19 @@ impl Planner {
             graph: t3 - t2,
         };
         let free = grid.cells().iter().map(|&c| c == Cell::Free).collect();
+        let known = grid.known_bounds().unwrap_or(CellRect {
+            x0: 0,
+            y0: 0,
+            x1: 0,
+            y1: 0,
+        });
         Ok(Self {
             config,
             geometry,
             free,
             traversable,
             labels,
+            known,
             visibility,
             stats,
         })
@@ -337,11 +346,14 @@ impl Planner {
         let g = &self.geometry;
         let [gu, gv] = g.to_cell_coords(goal);
         let mut best = (f64::INFINITY, start_cell);
-        for (i, _) in self.labels.iter().enumerate().filter(|&(_, &l)| l == label) {
-            let (x, y) = g.cell_of_index(i);
-            let d2 = (x as f64 + 0.5 - gu).powi(2) + (y as f64 + 0.5 - gv).powi(2);
-            if d2 < best.0 {
-                best = (d2, (x, y));
+        // Labelled cells are traversable, so they lie in the rectangle of what has been seen.
+        for y in self.known.y0..self.known.y1 {
+            let row = &self.labels[y * g.width..(y + 1) * g.width];
+            for x in (self.known.x0..self.known.x1).filter(|&x| row[x] == label) {
+                let d2 = (x as f64 + 0.5 - gu).powi(2) + (y as f64 + 0.5 - gv).powi(2);
+                if d2 < best.0 {
+                    best = (d2, (x, y));
+                }
             }
         }
         let snapped = g.center_of(best.1);
