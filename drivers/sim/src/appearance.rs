@@ -49,7 +49,7 @@ pub(crate) fn floor_i64(x: f64) -> i64 {
 /// below 2^52 in magnitude, the only ones with a fraction.
 #[inline]
 pub(crate) fn round_f64(x: f64) -> f64 {
-    if !(x.abs() < 4_503_599_627_370_496.0) {
+    if x.is_nan() || x.abs() >= 4_503_599_627_370_496.0 {
         return x.round();
     }
     let t = x as i64 as f64; // towards zero; `x - t` is exact here
