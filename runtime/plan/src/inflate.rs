@@ -260,16 +260,30 @@ xxxxxxxxxxx";
             .collect()
     }
 
-    #[test]
-    fn a_seen_patch_in_unknown_space_matches_the_definition() {
-        // The seen part is inflated on its own rectangle; the answer must be the whole grid's.
-        let mut state = 777u64;
-        let mut next = || {
+    /// A seeded linear congruential generator's high bits.
+    fn lcg(seed: u64) -> impl FnMut() -> u32 {
+        let mut state = seed;
+        move || {
             state = state
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             (state >> 33) as u32
-        };
+        }
+    }
+
+    /// A cell drawn from a random number: 10 % occupied, 10 % unknown, the rest free.
+    fn random_cell(draw: u32) -> Cell {
+        match draw % 10 {
+            0 => Cell::Occupied,
+            1 => Cell::Unknown,
+            _ => Cell::Free,
+        }
+    }
+
+    #[test]
+    fn a_seen_patch_in_unknown_space_matches_the_definition() {
+        // The seen part is inflated on its own rectangle; the answer must be the whole grid's.
+        let mut next = lcg(777);
         for case in 0..60 {
             let (w, h) = (8 + next() as usize % 30, 8 + next() as usize % 20);
             let (pw, ph) = (1 + next() as usize % (w - 2), 1 + next() as usize % (h - 2));
@@ -277,12 +291,7 @@ xxxxxxxxxxx";
             let mut grid = Grid::filled(w, h, 0.05, Point2::new(3.0, -1.0), Cell::Unknown).unwrap();
             for y in py..py + ph {
                 for x in px..px + pw {
-                    let c = match next() % 10 {
-                        0 => Cell::Occupied,
-                        1 => Cell::Unknown,
-                        _ => Cell::Free,
-                    };
-                    grid.set((x, y), c);
+                    grid.set((x, y), random_cell(next()));
                 }
             }
             let radius_m = f64::from(next() % 300) / 1000.0;
@@ -296,22 +305,10 @@ xxxxxxxxxxx";
 
     #[test]
     fn matches_the_definition_on_random_grids() {
-        let mut state = 12345u64;
-        let mut next = || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 33) as u32
-        };
+        let mut next = lcg(12345);
         for case in 0..60 {
             let (w, h) = (1 + next() as usize % 23, 1 + next() as usize % 17);
-            let cells = (0..w * h)
-                .map(|_| match next() % 10 {
-                    0 => Cell::Occupied,
-                    1 => Cell::Unknown,
-                    _ => Cell::Free,
-                })
-                .collect();
+            let cells = (0..w * h).map(|_| random_cell(next())).collect();
             let grid = Grid::new(w, h, 0.05, Point2::new(-1.0, 2.0), cells).unwrap();
             let radius_m = f64::from(next() % 300) / 1000.0;
             assert_eq!(
@@ -324,13 +321,7 @@ xxxxxxxxxxx";
 
     #[test]
     fn components_match_a_flood_fill() {
-        let mut state = 777u64;
-        let mut next = || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 33) as u32
-        };
+        let mut next = lcg(777);
         for _ in 0..40 {
             let (w, h) = (1 + next() as usize % 30, 1 + next() as usize % 30);
             let traversable: Vec<bool> = (0..w * h).map(|_| next() % 3 != 0).collect();
