@@ -324,7 +324,7 @@ xxxxxxxxxxx";
         let mut next = lcg(777);
         for _ in 0..40 {
             let (w, h) = (1 + next() as usize % 30, 1 + next() as usize % 30);
-            let traversable: Vec<bool> = (0..w * h).map(|_| next() % 3 != 0).collect();
+            let traversable: Vec<bool> = (0..w * h).map(|_| !next().is_multiple_of(3)).collect();
             let g = *Grid::filled(w, h, 1.0, Point2::new(0.0, 0.0), Cell::Free)
                 .unwrap()
                 .geometry();
