@@ -95,7 +95,8 @@ pub fn erode(
 #[inline]
 pub fn floor_i64(x: f64) -> i64 {
     let i = x as i64;
-    if (i as f64) > x { i - 1 } else { i }
+    // Saturating: below i64::MIN, `as` already gave MIN (and `i - 1` would overflow).
+    if (i as f64) > x { i.saturating_sub(1) } else { i }
 }
 
 /// Per-frame constants for lifting pixels to world points.
@@ -227,6 +228,12 @@ mod tests {
             -7.5,
             1e9 + 0.5,
             -1e9 - 0.5,
+            // Beyond i64's range both saturate (the subtraction once overflowed here).
+            -1e300,
+            1e300,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NAN,
         ] {
             assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
         }
