@@ -208,7 +208,9 @@ def test_sigkill_mid_recording_loses_at_most_the_open_chunk(
     queue_dir = tmp_path / "queue"
     config = _config(tmp_path, queue_dir)
     daemon = subprocess.Popen(
-        [str(lookaround_bin), "run", "--config", config, "--url", _replay(sim_log, 1)],
+        # At half speed (15 s of log): the poll below lists the queue with a child process, which on a loaded
+        # machine can be slow enough that a log played at speed 1 ends (and its last file is finished) first.
+        [str(lookaround_bin), "run", "--config", config, "--url", _replay(sim_log, 0.5)],
         stderr=subprocess.PIPE,
         text=True,
     )
