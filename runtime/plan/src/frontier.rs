@@ -282,6 +282,8 @@ pub fn frontier_goal_avoiding(
 /// centres in metres as the rule states it (rounding decides those).
 struct ApproachDisc {
     approach_m: f64,
+    /// `ceil(approach_m / resolution)`: no offset reaches farther along either axis.
+    reach: i64,
     /// `(dy, b)`: offsets `(-b..=b, dy)` are inside; rows with none are left out.
     rows: Vec<(i64, i64)>,
     /// Offsets on the circle.
@@ -309,6 +311,7 @@ impl ApproachDisc {
         }
         Self {
             approach_m,
+            reach,
             rows,
             exact,
         }
@@ -351,13 +354,7 @@ impl ApproachSearch {
         representative: CellIx,
         usable: impl Fn(usize) -> bool,
     ) -> Option<CellIx> {
-        let reach = disc
-            .rows
-            .iter()
-            .map(|&(dy, b)| dy.abs().max(b))
-            .max()
-            .unwrap_or(0)
-            + 1;
+        let reach = disc.reach;
         let (w, h) = (g.width as i64, g.height as i64);
         let x0 = (self.samples.iter().map(|c| c.0 as i64).min()? - reach).max(0);
         let x1 = (self.samples.iter().map(|c| c.0 as i64).max()? + reach).min(w - 1);

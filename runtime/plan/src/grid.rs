@@ -169,6 +169,16 @@ impl CellRect {
         }
     }
 
+    /// The smallest rectangle holding both.
+    pub fn union(self, other: Self) -> Self {
+        Self {
+            x0: self.x0.min(other.x0),
+            y0: self.y0.min(other.y0),
+            x1: self.x1.max(other.x1),
+            y1: self.y1.max(other.y1),
+        }
+    }
+
     /// Columns, rows.
     pub fn size(&self) -> (usize, usize) {
         (self.x1 - self.x0, self.y1 - self.y0)
@@ -183,20 +193,13 @@ fn known_bounds(cells: &[Cell], width: usize) -> Option<CellRect> {
             continue;
         };
         let last = row.iter().rposition(|&c| c != Cell::Unknown).unwrap_or(first);
-        known = Some(match known {
-            None => CellRect {
-                x0: first,
-                y0: y,
-                x1: last + 1,
-                y1: y + 1,
-            },
-            Some(r) => CellRect {
-                x0: r.x0.min(first),
-                y0: r.y0,
-                x1: r.x1.max(last + 1),
-                y1: y + 1,
-            },
-        });
+        let row = CellRect {
+            x0: first,
+            y0: y,
+            x1: last + 1,
+            y1: y + 1,
+        };
+        known = Some(known.map_or(row, |r| r.union(row)));
     }
     known
 }
@@ -344,12 +347,7 @@ impl Grid {
                     x1: ix + 1,
                     y1: iy + 1,
                 };
-                self.known = Some(self.known.map_or(here, |r| CellRect {
-                    x0: r.x0.min(ix),
-                    y0: r.y0.min(iy),
-                    x1: r.x1.max(ix + 1),
-                    y1: r.y1.max(iy + 1),
-                }));
+                self.known = Some(self.known.map_or(here, |r| r.union(here)));
             }
             true
         } else {
