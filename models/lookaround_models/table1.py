@@ -1,0 +1,853 @@
+"""Table 1 of the paper in one command: every exploration policy x every perception method, with seeds.
+
+    lookaround-table1 --scale small                  # this two-core machine (about two hours)
+    lookaround-table1 --scale full --jobs 16         # a bigger machine
+    lookaround-table1 --scale full --ray-address auto  # a Ray cluster (`ray start --head` on it first)
+    lookaround-table1 --scale ci                     # a handful of frames: the table's shape in a minute
+
+The protocol, the same for every cell (`../shared/paper`, Sec. 4 and Table 1):
+
+1. **Collect**: per policy and seed, ``detector.explore`` runs the robot in domain-B *training* homes with the
+   learned off-the-shelf detector in the loop (``lookaround-detect`` -> ``lookaround run --policy ...`` ->
+   ``lookaround sim --walk goals``): the daemon's frame queue holds the keyframes by the end. Seed ``r``
+   explores homes ``r*H .. r*H+H-1`` (the same homes for every policy: the policies are compared paired).
+2. **Label**: ``lookaround reconcile`` labels that queue from its map; the same ``frames`` keyframes (spread
+   evenly over the session, the same number for every policy, as the paper) are kept for every method; the
+   simulator's truth of the same keyframes is the ground-truth labels.
+3. **Fine-tune**: per method, ``lookaround-finetune`` from the off-the-shelf weights, fine-tune seed ``r``:
+   ``self-training`` (its own detections >= 0.5), ``seal`` (SEAL perception: the map's hard class and mask),
+   ``ours`` (Disagreement Reconciliation: + L_im + alpha L_distil), ``ground-truth`` (the simulator's labels,
+   SEAL's losses: the upper bound). Hyper-parameters are ``lookaround-finetune``'s defaults (chosen on
+   val-B, `models/eval/perception.md`); nothing here is chosen on the test homes.
+4. **Evaluate**: box and mask AP@50 (faster-coco-eval) on the domain-B *test* homes (``detector.dataset``),
+   once per cell, and the off-the-shelf detector once.
+
+Every stage is cached under ``--out-dir``/cache/<stage>/<key>, the key a hash of everything that determines
+its output (its parameters, the content of the files it reads, the keys of the stages it reads from); a stage
+is done when its ``result.json`` exists, and one cut short resumes (exploration per home, fine-tunes from
+their checkpoints). So a grid completes over several runs, and a changed input reruns only what depends on it.
+The stages of one phase are independent: they run on a local process pool (``--jobs``) or, given
+``--ray-address``, as Ray tasks (``local`` starts a one-machine Ray instance).
+
+Writes ``table1.md`` (the table beside the paper's, mean ± standard deviation over seeds, the paired
+differences of Look Around + Disagreement Reconciliation to every other cell with a 95 % t-interval over the
+seeds, the ablations), ``table1.png`` (mAP per policy x method with error bars) and ``results.json``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from lookaround_models.cli import dataclass_parser
+
+MODELS_DIR = Path(__file__).resolve().parents[1]
+POLICY_DIR = MODELS_DIR / "policies"
+
+#: Table 1's rows: name -> (the paper's row name, the daemon's --policy, its ONNX model or None).
+POLICIES = {
+    "random": ("Random", "random", None),
+    "frontier": ("Frontier Exploration", "frontier", None),
+    "coverage": ("NeuralSLAM (coverage)", "onnx", "coverage.onnx"),
+    "curiosity": ("SemCur", "onnx", "curiosity.onnx"),
+    "seal": ("SEAL", "onnx", "seal.onnx"),
+    "informative": ("Inform", "onnx", "informative.onnx"),
+    "lookaround-entropy": ("Look Around (entropy)", "onnx", "lookaround-entropy.onnx"),
+    "lookaround-cosine": ("Look Around (cosine)", "onnx", "lookaround-cosine.onnx"),
+    "lookaround-euclidean": ("Look Around (euclidean)", "onnx", "lookaround-euclidean.onnx"),
+    "lookaround-count": ("Look Around (count)", "onnx", "lookaround-count.onnx"),
+}
+MAIN_POLICIES = ("random", "frontier", "coverage", "curiosity", "seal", "informative", "lookaround-entropy")
+SCORE_POLICIES = ("lookaround-entropy", "lookaround-cosine", "lookaround-euclidean", "lookaround-count")
+METHODS = ("self-training", "seal", "ours", "ground-truth")
+#: Table 2's loss ablation: method variant -> lookaround-finetune flags on top of ``--method ours``.
+LOSS_VARIANTS = {
+    "ours-no-im": {"triplet_weight": 0.0},
+    "ours-a0": {"alpha": 0.0},
+    "ours-a0.1": {"alpha": 0.1},
+    "ours-a1": {"alpha": 1.0},
+}
+METHOD_NAMES = {
+    "self-training": "Self-training",
+    "seal": "SEAL perc.",
+    "ours": "Disag. reconc.",
+    "ground-truth": "GT",
+}
+#: The paper's Table 1 (mAP@50 on its test set; off-the-shelf 40.33), by our policy names.
+PAPER_TABLE1 = {
+    "random": (39.67, 41.19, 41.88, 47.20),
+    "frontier": (40.18, 41.98, 43.09, 45.06),
+    "coverage": (39.98, 39.56, 40.32, 44.86),
+    "curiosity": (40.23, 41.06, 41.37, 44.67),
+    "seal": (39.33, 43.01, 42.38, 44.57),
+    "informative": (40.25, 44.15, 43.70, 45.49),
+    "lookaround-entropy": (38.66, 45.90, 46.60, 48.01),
+}
+PAPER_OFF_THE_SHELF = 40.33
+PAPER_SCORES = {
+    "lookaround-entropy": 46.60,
+    "lookaround-cosine": 45.65,
+    "lookaround-euclidean": 42.44,
+    "lookaround-count": 40.58,
+}
+#: Table 2, the Look Around row: without L_im 44.19; alpha 0 / 0.1 / 0.7 / 1: 41.09 / 44.55 / 46.60 / 41.45.
+PAPER_LOSSES = {"ours-no-im": 44.19, "ours-a0": 41.09, "ours-a0.1": 44.55, "ours": 46.60, "ours-a1": 41.45}
+
+
+@dataclass(frozen=True)
+class Scale:
+    """How big a grid is: everything that sets its cost."""
+
+    policies: tuple[str, ...]
+    seeds: int
+    homes: int
+    """Training homes explored per collection."""
+    steps: int
+    """Simulator steps per home (the paper: 300)."""
+    frames: int
+    """Keyframes per collection every method trains on (fewer if a policy collects fewer: reported)."""
+    epochs: float
+    batch_size: int
+    test_homes: int
+    test_stride: int
+    val_homes: int
+    """0 = no validation column (choices are not made here; it is for the record)."""
+    test_steps: int = 300
+    """Simulator steps per test home."""
+    score_ablation: bool = False
+    """The other three Look Around scores, with Disagreement Reconciliation."""
+    loss_policies: tuple[str, ...] = ()
+    """Policies whose frames also get the loss ablation (Table 2)."""
+    rate_hz: float = 2.0
+    """Simulator steps per second while collecting (the node keeps up with ~2-4 Hz per core)."""
+    finetune_flags: dict = field(default_factory=dict)
+
+
+SCALES = {
+    # A handful of frames: the table's shape, every stage run once (the CI tier).
+    "ci": Scale(
+        policies=("random", "lookaround-entropy"),
+        seeds=1,
+        homes=1,
+        steps=10,
+        frames=3,
+        epochs=1.0,
+        batch_size=3,
+        test_homes=1,
+        test_stride=5,
+        val_homes=0,
+        test_steps=20,
+        rate_hz=4.0,
+    ),
+    # This two-core machine in about two hours: 7 policies x 4 methods x 3 seeds = 84 fine-tunes of 64 frames.
+    "small": Scale(
+        policies=MAIN_POLICIES,
+        seeds=3,
+        homes=1,
+        steps=150,
+        frames=64,
+        epochs=4.0,
+        batch_size=16,
+        test_homes=10,
+        test_stride=6,
+        val_homes=0,
+        score_ablation=True,
+        loss_policies=("lookaround-entropy",),
+    ),
+    # The paper's protocol on a bigger machine: 5 homes x 300 steps per collection, every frame kept.
+    "full": Scale(
+        policies=MAIN_POLICIES,
+        seeds=3,
+        homes=5,
+        steps=300,
+        frames=600,
+        epochs=4.0,
+        batch_size=16,
+        test_homes=10,
+        test_stride=6,
+        val_homes=6,
+        score_ablation=True,
+        loss_policies=MAIN_POLICIES,
+    ),
+}
+
+
+@dataclass
+class Args:
+    """Arguments of one Table-1 run (every field is a ``--flag``)."""
+
+    scale: str = "small"
+    """ci, small or full (see SCALES in this module: homes, steps, frames, epochs per cell)."""
+    weights: str = "models/detector/offtheshelf.pt"
+    """The off-the-shelf detector: in the loop while collecting, and where every fine-tune starts."""
+    out_dir: str = "out/table1"
+    """Cache and results (a run started again with the same directory resumes)."""
+    jobs: int = 2
+    """Stages at once on the local process pool (each takes one core)."""
+    ray_address: str = ""
+    """Run the stages as Ray tasks on this cluster ('auto', 'ray://host:10001', or 'local' for a one-machine
+    instance started here); '' = the local process pool."""
+    port_base: int = 7700
+    """First UDP port of the collections' private loopback groups (collection i uses port_base + i)."""
+    only: str = ""
+    """Only these phases, comma-separated (datasets, collect, label, finetune); '' = all, then the report."""
+    report: str = "models/eval/table1.md"
+    """Where the Markdown goes ('' = only OUT_DIR/table1.md); the figure goes beside it as .png."""
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The cache
+
+
+def digest(path: str | Path) -> str:
+    """sha256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _public(v):
+    """``v`` without the keys that start with ``_`` (where things are, not what they are), at any depth."""
+    if isinstance(v, dict):
+        return {k: _public(x) for k, x in v.items() if not k.startswith("_")}
+    return v
+
+
+def stage_key(stage: str, params: dict) -> str:
+    blob = json.dumps({"stage": stage, **_public(params)}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class Task:
+    """One stage to run: ``run(params, stage_dir)`` writes its files there and returns its result."""
+
+    stage: str
+    params: dict
+    root: str
+
+    @property
+    def key(self) -> str:
+        return stage_key(self.stage, self.params)
+
+    @property
+    def dir(self) -> Path:
+        return Path(self.root) / "cache" / self.stage / self.key
+
+    def result(self) -> dict | None:
+        path = self.dir / "result.json"
+        return json.loads(path.read_text()) if path.exists() else None
+
+
+def execute(task: Task) -> dict:
+    """Runs ``task`` unless its result is cached; its prints go to its ``log``."""
+    done = task.result()
+    if done is not None:
+        return {**done, "_cached": True}
+    task.dir.mkdir(parents=True, exist_ok=True)
+    (task.dir / "params.json").write_text(json.dumps(task.params, indent=1, sort_keys=True, default=str))
+    t0 = time.monotonic()
+    with open(task.dir / "log", "a") as log, contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
+        result = STAGES[task.stage](task.params, task.dir)
+    result = {**result, "wall_s": round(time.monotonic() - t0, 1)}
+    tmp = task.dir / "result.json.tmp"
+    tmp.write_text(json.dumps(result, indent=1))
+    os.replace(tmp, task.dir / "result.json")
+    return {**result, "_cached": False}
+
+
+def execute_or_error(task: Task) -> dict:
+    """``execute``, a failure returned as ``{"_error": ...}`` so that one broken cell does not stop a grid."""
+    try:
+        return execute(task)
+    except Exception as e:  # reported per stage, with its log
+        return {"_error": f"{type(e).__name__}: {e} (log: {task.dir / 'log'})", "_cached": False}
+
+
+class Runner:
+    """Runs phases of independent tasks on a local process pool or on Ray."""
+
+    def __init__(self, jobs: int, ray_address: str):
+        self.jobs, self.ray = max(1, jobs), None
+        if ray_address:
+            import ray
+
+            if ray_address == "local":
+                ray.init(num_cpus=self.jobs, include_dashboard=False, log_to_driver=False)
+            else:
+                ray.init(address=ray_address, log_to_driver=False)
+            self.ray = ray
+            self.remote = ray.remote(num_cpus=1, max_retries=0)(execute_or_error)
+        self.pool: ProcessPoolExecutor | None = None
+        self.ran = self.cached = 0
+        self.errors: list[str] = []
+
+    def map(self, tasks: list[Task], what: str) -> list[dict]:
+        todo = [t for t in tasks if t.result() is None]
+        print(f"table1: {what}: {len(tasks)} stages, {len(tasks) - len(todo)} cached", flush=True)
+        t0 = time.monotonic()
+        if self.ray is not None:
+            results = self.ray.get([self.remote.remote(t) for t in tasks])
+        elif self.jobs == 1 or len(todo) <= 1:
+            results = [execute_or_error(t) for t in tasks]
+        else:
+            # One pool for the whole grid (a worker imports torch once); spawn, not fork: a worker starts
+            # clean rather than as a copy of this process.
+            if self.pool is None:
+                self.pool = ProcessPoolExecutor(self.jobs, mp_context=get_context("spawn"))
+            results = list(self.pool.map(execute_or_error, tasks))
+        for t, r in zip(tasks, results, strict=True):
+            if "_error" in r:
+                self.errors.append(f"{t.stage} {t.key}: {r['_error']}")
+                print(f"table1: {what}: FAILED {r['_error']}", flush=True)
+        ran = sum(1 for r in results if not r["_cached"] and "_error" not in r)
+        self.ran += ran
+        self.cached += len(results) - ran
+        if ran:
+            print(f"table1: {what}: {ran} run in {time.monotonic() - t0:.0f} s", flush=True)
+        return results
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown()
+        if self.ray is not None:
+            self.ray.shutdown()
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The stages (each runs in a worker: imports of torch and friends happen here)
+
+
+def run_dataset(p: dict, out: Path) -> dict:
+    from lookaround_models.detector.dataset import Args as DatasetArgs
+    from lookaround_models.detector.dataset import build
+
+    args = DatasetArgs(
+        split=p["split"],
+        domain="B",
+        homes=p["homes"],
+        steps=p["steps"],
+        frame_stride=p["stride"],
+        jobs=1,
+        port_base=p["_port"],
+        out_dir=str(out),
+    )
+    root = build(args)
+    coco = json.loads((root / "annotations.json").read_text())
+    return {"root": str(root), "images": len(coco["images"])}
+
+
+def run_collect(p: dict, out: Path) -> dict:
+    from lookaround_models.detector.explore import Args as ExploreArgs
+    from lookaround_models.detector.explore import explore
+
+    _, policy, model = POLICIES[p["policy"]]
+    args = ExploreArgs(
+        weights=p["weights"],
+        split="train",
+        domain="B",
+        homes=p["homes"],
+        first_home=p["first_home"],
+        steps=p["steps"],
+        rate_hz=p["rate_hz"],
+        policy=policy,
+        model=str(POLICY_DIR / model) if model else "",
+        port=p["_port"],
+        out_dir=str(out),
+    )
+    explore(args)
+    sessions = json.loads((out / "sessions.json").read_text())["sessions"]
+    return {"sessions": [s["session"] for s in sessions], "homes": [s["seed"] for s in sessions]}
+
+
+def _link_images(dst: Path, images: Path) -> None:
+    dst.mkdir(parents=True, exist_ok=True)
+    link = dst / "images"
+    if not link.exists():
+        link.symlink_to(images.resolve())
+
+
+def spread(n: int, k: int) -> list[int]:
+    """``k`` indices of ``range(n)`` spread evenly, first and last included (all of them if ``k >= n``)."""
+    if k >= n:
+        return list(range(n))
+    if k == 1:
+        return [0]
+    return sorted({round(i * (n - 1) / (k - 1)) for i in range(k)})
+
+
+def truth_labels(coco: dict, collect_dir: Path) -> dict:
+    """The simulator's labels of ``coco``'s images (keyframes of the collection in ``collect_dir``): per image
+    the instance ids and objects in view its home's truth recorded at the frame's sequence."""
+    from lookaround_models.detector.dataset import Args as DatasetArgs
+    from lookaround_models.detector.dataset import annotate_frame
+
+    sessions = json.loads((collect_dir / "sessions.json").read_text())["sessions"]
+    seed_of = {s["session"]: s["seed"] for s in sessions}
+    truth: dict[int, dict[int, dict]] = {}
+    annotations = []
+    for im in coco["images"]:
+        seed = seed_of[im["session"]]
+        if seed not in truth:
+            lines = (collect_dir / "truth" / str(seed) / "truth.jsonl").read_text().splitlines()
+            truth[seed] = {(t := json.loads(line))["sequence"]: t for line in lines if line}
+        line = truth[seed].get(im["sequence"])
+        if line is None:
+            raise ValueError(f"{collect_dir}: home {seed} has no truth for keyframe {im['sequence']}")
+        ids = np.load(collect_dir / "truth" / str(seed) / line["instance_ids"])
+        if ids.shape != (im["height"], im["width"]):
+            raise ValueError(f"{collect_dir}: truth {ids.shape} for a {im['width']}x{im['height']} keyframe")
+        annotations += annotate_frame(line, ids, DatasetArgs(), im["id"])
+    for i, a in enumerate(annotations, start=1):
+        a["id"] = i
+    return {**coco, "annotations": annotations}
+
+
+def run_label(p: dict, out: Path) -> dict:
+    from lookaround_models.gym_env import find_binary
+
+    collect = Path(p["_collect_dir"])
+    reconciled = out / "reconciled"
+    if not (reconciled / "annotations.json").exists():
+        if reconciled.exists():
+            import shutil
+
+            shutil.rmtree(reconciled)  # a reconcile cut short: it wants an empty directory
+        cmd = [str(find_binary()), "reconcile", "--queue", str(collect / "queue"), "--out", str(reconciled)]
+        subprocess.run(cmd, check=True, stdout=sys.stdout, stderr=sys.stdout)
+    coco = json.loads((reconciled / "annotations.json").read_text())
+    images = sorted(coco["images"], key=lambda im: (im["session"], im["sequence"]))
+    kept = [images[i] for i in spread(len(images), p["frames"])]
+    ids = {im["id"] for im in kept}
+    pseudo = {**coco, "images": kept, "annotations": [a for a in coco["annotations"] if a["image_id"] in ids]}
+    for name, doc in (("pseudo", pseudo), ("truth", truth_labels(pseudo, collect))):
+        _link_images(out / name, reconciled / "images")
+        (out / name / "annotations.json").write_text(json.dumps(doc))
+    return {
+        "keyframes": len(images),
+        "frames": len(kept),
+        "pseudo_labels": len(pseudo["annotations"]),
+        "truth_labels": sum(
+            1
+            for a in json.loads((out / "truth" / "annotations.json").read_text())["annotations"]
+            if not a["iscrowd"]
+        ),
+    }
+
+
+def run_finetune(p: dict, out: Path) -> dict:
+    from lookaround_models.detector.finetune import Args as FinetuneArgs
+    from lookaround_models.detector.finetune import finetune
+
+    method = p["method"]
+    base, flags = (
+        ("seal", {})
+        if method == "ground-truth"
+        else ("ours", LOSS_VARIANTS[method])
+        if method in LOSS_VARIANTS
+        else (method, {})
+    )
+    labels = Path(p["_label_dir"]) / ("truth" if method == "ground-truth" else "pseudo")
+    args = FinetuneArgs(
+        weights=p["weights"],
+        labels=str(labels),
+        out_dir=str(out / "run"),
+        method=base,
+        seed=p["seed"],
+        epochs=p["epochs"],
+        batch_size=p["batch_size"],
+        threads=1,
+        **flags,
+        **p["flags"],
+    )
+    weights = finetune(args)
+    if weights is None:
+        raise RuntimeError(f"{out}: the fine-tune stopped before its last step (see {out / 'log'})")
+    from lookaround_models.curves import Curves
+
+    Curves.at(out / "run").close()
+    return {"weights": str(weights), "digest": digest(weights)}
+
+
+def run_evaluate(p: dict, out: Path) -> dict:
+    import torch
+
+    from lookaround_models.detector.evaluate import evaluate_dataset
+    from lookaround_models.detector.model import load_weights
+
+    torch.set_num_threads(1)
+    model, _, _ = load_weights(Path(p["_weights"]))
+    result = {}
+    for name, root in p["_datasets"].items():
+        m, _, _ = evaluate_dataset(model, Path(root))
+        result[name] = {"box_ap50": m["box"]["ap50"], "mask_ap50": m["mask"]["ap50"], "images": m["images"]}
+    return result
+
+
+def run_cell(p: dict, out: Path) -> dict:
+    """A fine-tune and its evaluation: one task, so a cell runs on one worker from labels to numbers."""
+    ft = execute(Task("finetune", p["finetune"], p["_root"]))
+    ev = execute(
+        Task("evaluate", {**p["evaluate"], "weights": ft["digest"], "_weights": ft["weights"]}, p["_root"])
+    )
+    return {k: v for k, v in ev.items() if not k.startswith("_") and k != "wall_s"}
+
+
+STAGES: dict[str, Callable[[dict, Path], dict]] = {
+    "dataset": run_dataset,
+    "collect": run_collect,
+    "label": run_label,
+    "finetune": run_finetune,
+    "evaluate": run_evaluate,
+    "cell": run_cell,
+}
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The grid
+
+
+def grid(args: Args) -> dict:
+    """Runs (or finds cached) every stage of the grid; returns the results by cell."""
+    if args.scale not in SCALES:
+        raise SystemExit(f"--scale {args.scale!r}: expected one of {', '.join(SCALES)}")
+    s = SCALES[args.scale]
+    weights = Path(args.weights).resolve()
+    if not weights.is_file():
+        raise SystemExit(f"--weights {args.weights}: no such file")
+    root = str(Path(args.out_dir).resolve())
+    phases = set(args.only.split(",")) - {""} or {"datasets", "collect", "label", "finetune"}
+    policies = list(s.policies) + [p for p in SCORE_POLICIES if s.score_ablation and p not in s.policies]
+    model_digest = {p: digest(POLICY_DIR / POLICIES[p][2]) if POLICIES[p][2] else "" for p in policies}
+    wdigest = digest(weights)
+    runner = Runner(args.jobs, args.ray_address)
+    results: dict = {"scale": asdict(s), "cells": {}, "collections": {}}
+    try:
+        # Datasets: the test homes (and the validation homes, at a scale that has them).
+        splits = {"test": s.test_homes} | ({"val": s.val_homes} if s.val_homes else {})
+        ds_tasks = [
+            Task(
+                "dataset",
+                {
+                    "split": sp,
+                    "homes": n,
+                    "stride": s.test_stride,
+                    "steps": s.test_steps,
+                    "_port": args.port_base + 900 + i,
+                },
+                root,
+            )
+            for i, (sp, n) in enumerate(splits.items())
+        ]
+        if "datasets" not in phases and any(t.result() is None for t in ds_tasks):
+            return results
+
+        def collections(seed: int) -> dict[str, Task]:
+            return {
+                policy: Task(
+                    "collect",
+                    {
+                        "policy": policy,
+                        "model": model_digest[policy],
+                        "weights": str(weights),
+                        "weights_digest": wdigest,
+                        "homes": s.homes,
+                        "first_home": seed * s.homes,
+                        "steps": s.steps,
+                        "rate_hz": s.rate_hz,
+                        "_port": args.port_base + seed * len(policies) + i,
+                    },
+                    root,
+                )
+                for i, policy in enumerate(policies)
+            }
+
+        # The evaluation sets and seed 0's collections are one phase: none needs another.
+        first = collections(0)
+        if "collect" in phases:
+            built = runner.map([*ds_tasks, *first.values()], "datasets and seed 0: collect")[: len(ds_tasks)]
+        else:
+            built = runner.map(ds_tasks, "datasets")
+        if runner.errors and any("_error" in r for r in built):
+            raise SystemExit(f"table1: the evaluation datasets failed: {'; '.join(runner.errors)}")
+        datasets = {sp: r["root"] for sp, r in zip(splits, built, strict=True)}
+        ds_digest = {sp: digest(Path(r) / "annotations.json") for sp, r in datasets.items()}
+        evaluate = {"datasets": ds_digest, "_datasets": datasets}
+        off = Task("evaluate", {**evaluate, "weights": wdigest, "_weights": str(weights)}, root)
+        # Seed after seed (collect, label, fine-tune and evaluate), so a grid cut short has whole seeds.
+        for seed in range(s.seeds):
+            collect = first if seed == 0 else collections(seed)
+            if "collect" in phases and seed > 0:
+                runner.map(list(collect.values()), f"seed {seed}: collect")
+            label = {
+                p: Task("label", {"collect": t.key, "frames": s.frames, "_collect_dir": str(t.dir)}, root)
+                for p, t in collect.items()
+                if t.result() is not None
+            }
+            # The off-the-shelf detector's evaluation goes with the first labels (both are short).
+            extra = [off] if seed == 0 and "finetune" in phases else []
+            if "label" in phases or extra:
+                runner.map([*label.values(), *extra] if "label" in phases else extra, f"seed {seed}: label")
+            if seed == 0 and (r := off.result()) is not None:
+                results["cells"]["off-the-shelf"] = {k: v for k, v in r.items() if k != "wall_s"}
+            tasks, names = [], []
+            for policy, lt in label.items():
+                if (r := lt.result()) is None:
+                    continue
+                results["collections"][f"{policy}/{seed}"] = r
+                methods = list(METHODS) if policy in s.policies else ["ours"]
+                methods += list(LOSS_VARIANTS) if policy in s.loss_policies else []
+                for method in methods:
+                    ft = {
+                        "label": lt.key,
+                        "method": method,
+                        "seed": seed,
+                        "epochs": s.epochs,
+                        "batch_size": s.batch_size,
+                        "weights": str(weights),
+                        "weights_digest": wdigest,
+                        "flags": s.finetune_flags,
+                        "_label_dir": str(lt.dir),
+                    }
+                    tasks.append(Task("cell", {"finetune": ft, "evaluate": evaluate, "_root": root}, root))
+                    names.append(f"{policy}/{method}/{seed}")
+            # The main table's cells before the ablations' (the order above is policy-major).
+            order = sorted(range(len(tasks)), key=lambda k: names[k].split("/")[1] not in METHODS)
+            tasks, names = [tasks[k] for k in order], [names[k] for k in order]
+            if "finetune" in phases:
+                runner.map(tasks, f"seed {seed}: fine-tune and evaluate")
+            for name, t in zip(names, tasks, strict=True):
+                if (r := t.result()) is not None:
+                    results["cells"][name] = {k: v for k, v in r.items() if k != "wall_s"}
+    finally:
+        runner.close()
+    results["stages_run"], results["stages_cached"] = runner.ran, runner.cached
+    results["errors"] = runner.errors
+    return results
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The report
+
+#: Two-sided 95 % Student t quantiles by degrees of freedom.
+T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262, 10: 2.228}
+
+
+def values(results: dict, policy: str, method: str, split: str = "test", key: str = "box_ap50") -> dict:
+    """Seed -> value in % of one cell."""
+    out = {}
+    for name, r in results["cells"].items():
+        p, m, seed = name.rsplit("/", 2) if name.count("/") == 2 else (None, None, None)
+        if p == policy and m == method and split in r:
+            out[int(seed)] = 100 * r[split][key]
+    return out
+
+
+def mean_sd(v: dict) -> str:
+    if not v:
+        return "—"
+    a = np.array(list(v.values()))
+    return f"{a.mean():.2f} ± {a.std(ddof=1):.2f}" if len(a) > 1 else f"{a.mean():.2f}"
+
+
+def paired(a: dict, b: dict) -> str:
+    """Mean of a - b over the seeds both have, with its 95 % t-interval."""
+    seeds = sorted(set(a) & set(b))
+    if not seeds:
+        return "—"
+    d = np.array([a[s] - b[s] for s in seeds])
+    if len(d) == 1:
+        return f"{d[0]:+.2f} (1 seed)"
+    half = T95.get(len(d) - 1, 1.96) * d.std(ddof=1) / math.sqrt(len(d))
+    return f"{d.mean():+.2f} [{d.mean() - half:+.2f}, {d.mean() + half:+.2f}]"
+
+
+def markdown(results: dict, args: Args, wall_s: float, commit: str) -> str:
+    s = SCALES[args.scale]
+    off = results["cells"].get("off-the-shelf", {})
+    off_test = 100 * off["test"]["box_ap50"] if "test" in off else float("nan")
+    main = [p for p in s.policies]
+    lines = [
+        "# Table 1: exploration policy x perception method (box mAP@50 on the domain-B test homes)",
+        "",
+        f"`lookaround-table1 --scale {args.scale}` at commit {commit}: {wall_s:.0f} s of this run",
+        f"({results['stages_run']} stages run, {results['stages_cached']} cached; a run resumes from the",
+        f"cache). Scale `{args.scale}`: per collection {s.homes} training home(s) x {s.steps} steps,",
+        f"{s.frames} keyframes kept per collection; fine-tune {s.epochs:g} epochs, batch {s.batch_size};",
+        f"{s.seeds} seed(s) (seed r: homes r*{s.homes}.., fine-tune seed r); test: {s.test_homes} homes,",
+        f"every {s.test_stride}th frame. Off-the-shelf detector: **{off_test:.2f}** (the paper:",
+        f"{PAPER_OFF_THE_SHELF}). Cells: mean ± sample standard deviation over seeds; the paper's number in",
+        "parentheses. Nothing here was chosen on the test homes: the fine-tune's settings are",
+        "`lookaround-finetune`'s defaults, chosen on val-B.",
+        "",
+        "| policy | frames | " + " | ".join(METHOD_NAMES[m] for m in METHODS) + " |",
+        "|---|---:|" + "---:|" * len(METHODS),
+    ]
+    for p in main:
+        frames = [r["frames"] for k, r in results["collections"].items() if k.split("/")[0] == p]
+        paper = PAPER_TABLE1.get(p, (None,) * 4)
+        cells = [f"{mean_sd(values(results, p, m))} ({pp})" for m, pp in zip(METHODS, paper, strict=True)]
+        lines.append(
+            f"| {POLICIES[p][0]} | {'/'.join(map(str, frames)) or '—'} | " + " | ".join(cells) + " |"
+        )
+    ours = values(results, "lookaround-entropy", "ours")
+    lines += [
+        "",
+        "Look Around + Disagreement Reconciliation minus each other cell (box mAP@50 points; mean over "
+        "seeds, paired by seed, 95 % t-interval):",
+        "",
+        "| policy | " + " | ".join(METHOD_NAMES[m] for m in METHODS) + " |",
+        "|---|" + "---:|" * len(METHODS),
+    ]
+    for p in main:
+        cells = [
+            "—" if (p, m) == ("lookaround-entropy", "ours") else paired(ours, values(results, p, m))
+            for m in METHODS
+        ]
+        lines.append(f"| {POLICIES[p][0]} | " + " | ".join(cells) + " |")
+    lines.append(
+        f"| off-the-shelf | {paired(ours, {k: off_test for k in ours})} (the paper: "
+        f"+{PAPER_TABLE1['lookaround-entropy'][2] - PAPER_OFF_THE_SHELF:.2f}) | | | |"
+    )
+    lines += [
+        "",
+        "Mask mAP@50, same cells:",
+        "",
+        "| policy | " + " | ".join(METHOD_NAMES[m] for m in METHODS) + " |",
+        "|---|" + "---:|" * len(METHODS),
+    ]
+    for p in main:
+        lines.append(
+            f"| {POLICIES[p][0]} | "
+            + " | ".join(mean_sd(values(results, p, m, key="mask_ap50")) for m in METHODS)
+            + " |"
+        )
+    if s.score_ablation:
+        lines += [
+            "",
+            "Score ablation (Look Around policies, Disagreement Reconciliation):",
+            "",
+            "| score | box mAP@50 | the paper |",
+            "|---|---:|---:|",
+        ]
+        for p in SCORE_POLICIES:
+            lines.append(f"| {POLICIES[p][0]} | {mean_sd(values(results, p, 'ours'))} | {PAPER_SCORES[p]} |")
+    if s.loss_policies:
+        cols = ["ours-no-im", "ours-a0", "ours-a0.1", "ours", "ours-a1"]
+        lines += [
+            "",
+            "Loss ablation (Disagreement Reconciliation; the paper's Look Around row in parentheses):",
+            "",
+            "| policy | without L_im | alpha = 0 | alpha = 0.1 | alpha = 0.7 (ours) | alpha = 1 |",
+            "|---|---:|---:|---:|---:|---:|",
+        ]
+        for p in s.loss_policies:
+            paper = PAPER_LOSSES if p == "lookaround-entropy" else {}
+            lines.append(
+                f"| {POLICIES[p][0]} | "
+                + " | ".join(
+                    f"{mean_sd(values(results, p, c))}" + (f" ({paper[c]})" if c in paper else "")
+                    for c in cols
+                )
+                + " |"
+            )
+    if results["errors"]:
+        lines += ["", f"**{len(results['errors'])} stage(s) failed** (run again to retry them):", ""]
+        lines += [f"- {e}" for e in results["errors"]]
+    return "\n".join(lines) + "\n"
+
+
+def figure(results: dict, args: Args, path: Path) -> None:
+    """Grouped bars: box mAP@50 per policy and method, ± one standard deviation over seeds."""
+    from PIL import Image, ImageDraw
+
+    s = SCALES[args.scale]
+    colours = [(120, 120, 120), (0, 130, 200), (230, 25, 75), (60, 180, 75)]
+    w, h, left, bottom, top = 140 * len(s.policies) + 80, 420, 60, 60, 40
+    img = Image.new("RGB", (w, h), "white")
+    d = ImageDraw.Draw(img)
+    vals = [np.array(list(values(results, p, m).values()) or [0.0]) for p in s.policies for m in METHODS]
+    hi = max(10.0, math.ceil(max(v.mean() + v.std() for v in vals) / 10) * 10)
+
+    def y(v: float) -> float:
+        return h - bottom - (h - bottom - top) * v / hi
+
+    for t in range(0, int(hi) + 1, 10):
+        d.line([(left, y(t)), (w - 10, y(t))], fill=(225, 225, 225))
+        d.text((10, y(t) - 6), f"{t}", fill="black")
+    off = results["cells"].get("off-the-shelf", {}).get("test", {}).get("box_ap50")
+    if off is not None:
+        d.line([(left, y(100 * off)), (w - 10, y(100 * off))], fill=(0, 0, 0), width=2)
+        d.text((w - 200, y(100 * off) - 14), "off-the-shelf", fill="black")
+    for i, p in enumerate(s.policies):
+        x0 = left + 20 + i * 140
+        for j, m in enumerate(METHODS):
+            v = np.array(list(values(results, p, m).values()))
+            if not len(v):
+                continue
+            xa = x0 + j * 28
+            d.rectangle([xa, y(v.mean()), xa + 24, y(0)], fill=colours[j])
+            if len(v) > 1:
+                sd = v.std(ddof=1)
+                d.line([(xa + 12, y(v.mean() - sd)), (xa + 12, y(v.mean() + sd))], fill="black", width=2)
+        d.text((x0, h - bottom + 8), POLICIES[p][0][:20], fill="black")
+    for j, m in enumerate(METHODS):
+        d.rectangle([left + j * 150, 10, left + j * 150 + 14, 24], fill=colours[j])
+        d.text((left + j * 150 + 20, 12), METHOD_NAMES[m], fill="black")
+    d.text(
+        (10, h - 20),
+        f"box mAP@50 (%) on the test homes, ± 1 s.d. over seeds; lookaround-table1 --scale {args.scale}",
+        fill="black",
+    )
+    img.save(path)
+
+
+def table1(args: Args) -> dict:
+    t0 = time.monotonic()
+    results = grid(args)
+    out = Path(args.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=MODELS_DIR,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        commit = "unknown"
+    (out / "results.json").write_text(json.dumps({"args": asdict(args), **results}, indent=1))
+    text = markdown(results, args, time.monotonic() - t0, commit)
+    (out / "table1.md").write_text(text)
+    figure(results, args, out / "table1.png")
+    if args.report:
+        report = Path(args.report)
+        report.parent.mkdir(parents=True, exist_ok=True)
+        report.write_text(text)
+        figure(results, args, report.with_suffix(".png"))
+    print(text)
+    return results
+
+
+def main(argv: list[str] | None = None) -> None:
+    table1(Args(**vars(dataclass_parser(Args, __doc__).parse_args(argv))))
+
+
+if __name__ == "__main__":
+    main()

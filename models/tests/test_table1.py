@@ -1,0 +1,83 @@
+"""``lookaround-table1 --scale ci``: the whole grid (collect with the learned detector in the loop, reconcile,
+fine-tune by every method, evaluate on the test homes) on a handful of frames, over the real binaries and
+processes; then its cache and the Ray path: a cell whose result is gone is run again, on a one-machine Ray
+instance, and only that cell.
+
+The CI tier of the command: it checks the table's shape and the protocol (the same keyframes for every method,
+the truth labels of exactly those keyframes), not the numbers (one fine-tune step on three frames). Measured
+(2026-12-21, this two-core machine, release binary): 45 s for the grid, 20 s for the Ray run.
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from lookaround_models.table1 import METHODS, SCALES, Task, spread
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _run(out: Path, lookaround_bin: Path, *flags: str) -> dict:
+    env = {**os.environ, "LOOKAROUND_BIN": str(lookaround_bin), "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "lookaround_models.table1", "--scale", "ci", "--out-dir", str(out)]
+    cmd += ["--report", "", "--port-base", str(7600 + os.getpid() % 50 * 4), *flags]
+    done = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return json.loads((out / "results.json").read_text())
+
+
+def test_spread_keeps_the_ends_and_the_count():
+    assert spread(10, 3) == [0, 4, 9]
+    assert spread(5, 5) == spread(5, 9) == [0, 1, 2, 3, 4]
+    assert spread(7, 1) == [0]
+    assert len(spread(1000, 64)) == 64
+
+
+def test_the_ci_grid_has_the_tables_shape_and_resumes_a_lost_cell_on_ray(tmp_path, lookaround_bin):
+    out = tmp_path / "t1"
+    scale = SCALES["ci"]
+    results = _run(out, lookaround_bin)
+    assert results["errors"] == []
+    cells = results["cells"]
+    expected = {f"{p}/{m}/0" for p in scale.policies for m in METHODS} | {"off-the-shelf"}
+    assert set(cells) == expected
+    for name, r in cells.items():
+        assert 0.0 <= r["test"]["box_ap50"] <= 1.0 and 0.0 <= r["test"]["mask_ap50"] <= 1.0, name
+        assert r["test"]["images"] == cells["off-the-shelf"]["test"]["images"] > 0, name
+    # Every policy's collection gave the frames the scale asks for, and the truth labels are those frames'.
+    for policy in scale.policies:
+        c = results["collections"][f"{policy}/0"]
+        assert c["frames"] == scale.frames <= c["keyframes"], (policy, c)
+    for label_dir in (out / "cache" / "label").iterdir():
+        pseudo = json.loads((label_dir / "pseudo" / "annotations.json").read_text())
+        truth = json.loads((label_dir / "truth" / "annotations.json").read_text())
+        assert [im["id"] for im in pseudo["images"]] == [im["id"] for im in truth["images"]]
+        assert {a["image_id"] for a in truth["annotations"]} <= {im["id"] for im in truth["images"]}
+        for im in truth["images"]:
+            assert (label_dir / "truth" / "images" / im["file_name"]).is_file()
+    table = (out / "table1.md").read_text()
+    rows = [line for line in table.splitlines() if line.startswith("| Random") or line.startswith("| Look")]
+    assert len(rows) >= 2 * len(scale.policies), table  # the table, the paired differences, the masks
+    assert all(line.count("|") == len(METHODS) + 3 for line in rows[: len(scale.policies)]), table
+    assert (out / "table1.png").stat().st_size > 1000
+    assert results["stages_run"] == 1 + 2 * len(scale.policies) + len(expected)  # test set, collect, label
+
+    # A lost cell: its evaluation and its cell result are gone; its fine-tune is cached.
+    victim = next(
+        d
+        for d in sorted((out / "cache" / "cell").iterdir())
+        if '"ground-truth"' in (d / "params.json").read_text()
+    )
+    params = json.loads((victim / "params.json").read_text())
+    finetuned = Task("finetune", params["finetune"], str(out)).result()
+    evaluation = Task("evaluate", {**params["evaluate"], "weights": finetuned["digest"]}, str(out))
+    assert evaluation.result() is not None
+    (victim / "result.json").unlink()
+    shutil.rmtree(evaluation.dir)
+    again = _run(out, lookaround_bin, "--ray-address", "local")
+    assert again["errors"] == []
+    assert again["stages_run"] == 1, again["stages_run"]  # the cell; every other stage was cached
+    assert again["cells"] == cells  # the same weights evaluated again give the same numbers
