@@ -157,7 +157,7 @@ SCALES = {
         policies=MAIN_POLICIES,
         seeds=3,
         homes=1,
-        steps=150,
+        steps=200,
         frames=64,
         epochs=4.0,
         batch_size=16,
@@ -557,7 +557,7 @@ def grid(args: Args) -> dict:
         if "datasets" not in phases and any(t.result() is None for t in ds_tasks):
             return results
 
-        def collections(seed: int) -> dict[str, Task]:
+        def collections(seed: int, which: list[str]) -> dict[str, Task]:
             return {
                 policy: Task(
                     "collect",
@@ -575,10 +575,11 @@ def grid(args: Args) -> dict:
                     root,
                 )
                 for i, policy in enumerate(policies)
+                if policy in which
             }
 
         # The evaluation sets and seed 0's collections are one phase: none needs another.
-        first = collections(0)
+        first = collections(0, list(s.policies))
         if "collect" in phases:
             built = runner.map([*ds_tasks, *first.values()], "datasets and seed 0: collect")[: len(ds_tasks)]
         else:
@@ -589,29 +590,38 @@ def grid(args: Args) -> dict:
         ds_digest = {sp: digest(Path(r) / "annotations.json") for sp, r in datasets.items()}
         evaluate = {"datasets": ds_digest, "_datasets": datasets}
         off = Task("evaluate", {**evaluate, "weights": wdigest, "_weights": str(weights)}, root)
-        # Seed after seed (collect, label, fine-tune and evaluate), so a grid cut short has whole seeds.
-        for seed in range(s.seeds):
-            collect = first if seed == 0 else collections(seed)
-            if "collect" in phases and seed > 0:
-                runner.map(list(collect.values()), f"seed {seed}: collect")
+        # The main table seed after seed (collect, label, fine-tune, evaluate), then the ablations seed after
+        # seed: a grid cut short has whole seeds of the main table first.
+        ablated = [p for p in policies if p not in s.policies] + [p for p in s.loss_policies]
+        passes = [("main", seed) for seed in range(s.seeds)]
+        passes += [("ablations", seed) for seed in range(s.seeds) if ablated]
+        for what, seed in passes:
+            which = list(s.policies) if what == "main" else list(dict.fromkeys(ablated))
+            collect = first if (what, seed) == ("main", 0) else collections(seed, which)
+            if "collect" in phases and (what, seed) != ("main", 0):
+                runner.map(list(collect.values()), f"{what}, seed {seed}: collect")
             label = {
                 p: Task("label", {"collect": t.key, "frames": s.frames, "_collect_dir": str(t.dir)}, root)
                 for p, t in collect.items()
                 if t.result() is not None
             }
             # The off-the-shelf detector's evaluation goes with the first labels (both are short).
-            extra = [off] if seed == 0 and "finetune" in phases else []
+            extra = [off] if (what, seed) == ("main", 0) and "finetune" in phases else []
             if "label" in phases or extra:
-                runner.map([*label.values(), *extra] if "label" in phases else extra, f"seed {seed}: label")
-            if seed == 0 and (r := off.result()) is not None:
+                todo = [*label.values(), *extra] if "label" in phases else extra
+                runner.map(todo, f"{what}, seed {seed}: label")
+            if (r := off.result()) is not None:
                 results["cells"]["off-the-shelf"] = {k: v for k, v in r.items() if k != "wall_s"}
             tasks, names = [], []
             for policy, lt in label.items():
                 if (r := lt.result()) is None:
                     continue
                 results["collections"][f"{policy}/{seed}"] = r
-                methods = list(METHODS) if policy in s.policies else ["ours"]
-                methods += list(LOSS_VARIANTS) if policy in s.loss_policies else []
+                if what == "main":
+                    methods = list(METHODS)
+                else:
+                    methods = ["ours"] if policy not in s.policies else []
+                    methods += list(LOSS_VARIANTS) if policy in s.loss_policies else []
                 for method in methods:
                     ft = {
                         "label": lt.key,
@@ -626,11 +636,8 @@ def grid(args: Args) -> dict:
                     }
                     tasks.append(Task("cell", {"finetune": ft, "evaluate": evaluate, "_root": root}, root))
                     names.append(f"{policy}/{method}/{seed}")
-            # The main table's cells before the ablations' (the order above is policy-major).
-            order = sorted(range(len(tasks)), key=lambda k: names[k].split("/")[1] not in METHODS)
-            tasks, names = [tasks[k] for k in order], [names[k] for k in order]
             if "finetune" in phases:
-                runner.map(tasks, f"seed {seed}: fine-tune and evaluate")
+                runner.map(tasks, f"{what}, seed {seed}: fine-tune and evaluate")
             for name, t in zip(names, tasks, strict=True):
                 if (r := t.result()) is not None:
                     results["cells"][name] = {k: v for k, v in r.items() if k != "wall_s"}
