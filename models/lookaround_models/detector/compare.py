@@ -1,34 +1,32 @@
-"""The perception methods side by side on one set of exploration sessions: does the map make better labels?
+"""The perception methods side by side on sessions already recorded: one policy's row of Table 1, by hand.
 
-    python -m lookaround_models.detector.compare --sessions out/explore/train-B-frontier \\
-        --gt out/det-data/train-B --seeds 0,1,2 --out-dir out/compare/frontier
+    python -m lookaround_models.detector.compare --sessions out/explore/train-B-frontier --seeds 0,1,2 \\
+        --val out/det-data/val-B --test out/det-data/test-B --out-dir out/compare/frontier
 
-From the sessions ``detector.explore`` recorded (the learned detector in the loop, domain-B training homes):
-``lookaround reconcile`` labels their keyframes once; then, per seed, the off-the-shelf detector is fine-tuned
-by each method (``lookaround-finetune``: ``ours`` = Disagreement Reconciliation, ``seal``, ``self-training``;
-and ``ground-truth``, the upper bound: the simulator's labels of frames from the same homes, trained like
-``seal``) and every result, with the off-the-shelf weights, is evaluated on ``--val`` and ``--test``.
+From the sessions ``detector.explore`` recorded (the learned detector in the loop, domain-B training homes),
+with ``lookaround-table1``'s stages and cache (``lookaround_models.table1``): ``label`` reconciles the queue
+once and takes the simulator's truth of the same keyframes as the ground-truth labels; then, per seed, the
+off-the-shelf detector is fine-tuned by each method (``ours`` = Disagreement Reconciliation, ``seal``,
+``self-training``, ``ground-truth``, and the loss-ablation variants ``ours-no-im``, ``ours-a0``,
+``ours-a0.1``, ``ours-a1``) and every result, with the off-the-shelf weights, is evaluated on ``--val``
+and ``--test``.
 
-Every stage is cached in ``--out-dir`` (a fine-tune with its ``finetuned.pt`` is not run again; one cut short
-resumes), so the comparison completes over several runs. Selection: nothing is chosen on ``--test``; the
-epochs, alpha and thresholds are ``lookaround-finetune``'s defaults or the flags given here, and ``--val`` is
-reported beside it so that choices can be made there. Writes ``results.json`` and ``results.md`` (mean ±
-standard deviation over seeds, and each method's paired difference to the off-the-shelf detector).
+Every stage is cached in ``--out-dir``/cache by the hash of its inputs, so the comparison completes over
+several runs. Selection: nothing is chosen on ``--test``; the epochs, alpha and thresholds are
+``lookaround-finetune``'s defaults or ``--finetune-flags``, and ``--val`` is reported beside it so that
+choices can be made there. Writes ``results.json`` and ``results.md`` (mean ± sample standard deviation
+over seeds, and each method's paired difference to the off-the-shelf detector).
 """
 
 import json
-import subprocess
-import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import numpy as np
-
 from lookaround_models.cli import dataclass_parser
-from lookaround_models.gym_env import find_binary
+from lookaround_models.table1 import LOSS_VARIANTS, METHODS, Runner, Task, digest, mean_sd, paired
 
-METHODS = ("ours", "seal", "self-training", "ground-truth")
+ALL_METHODS = (*METHODS, *LOSS_VARIANTS)
 
 
 @dataclass
@@ -36,78 +34,26 @@ class Args:
     """Arguments of one comparison (every field is a ``--flag``)."""
 
     sessions: str = "out/explore/train-B-frontier"
-    """A detector.explore output directory (its queue/ is reconciled)."""
-    gt: str = "out/det-data/train-B"
-    """Ground-truth dataset of the same homes for the upper bound ('' = no ground-truth row)."""
+    """A detector.explore output directory (its queue/ is reconciled, its truth/ is the ground truth)."""
     weights: str = "models/detector/offtheshelf.pt"
     """The off-the-shelf detector every fine-tune starts from."""
     val: str = "out/det-data/val-B"
     """Validation set (choices are made here)."""
     test: str = "out/det-data/test-B"
     """Test set (reported, never chosen on)."""
-    methods: str = ",".join(METHODS)
-    """Comma-separated methods."""
+    methods: str = "self-training,seal,ours,ground-truth"
+    """Comma-separated methods (also: ours-no-im, ours-a0, ours-a0.1, ours-a1)."""
     seeds: str = "0,1,2"
     """Comma-separated fine-tune seeds."""
+    frames: int = 100_000
+    """Keyframes kept, spread evenly over the sessions (default: all)."""
     epochs: float = 4.0
     batch_size: int = 16
-    threads: int = 1
+    finetune_flags: str = "{}"
+    """More lookaround-finetune fields as JSON, e.g. '{"triplet_weight": 0.1}' (part of every cell's key)."""
+    jobs: int = 1
+    """Fine-tunes at once (one core each)."""
     out_dir: str = "out/compare/frontier"
-
-
-def _run(cmd: list[str], log: Path) -> None:
-    with open(log, "a") as f:
-        done = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT)
-    if done.returncode != 0:
-        raise SystemExit(f"{' '.join(cmd[:4])} ... failed (exit {done.returncode}); see {log}")
-
-
-def reconcile(args: Args, out: Path) -> Path:
-    labels = out / "reconciled"
-    if (labels / "annotations.json").exists():
-        return labels
-    queue = Path(args.sessions) / "queue"
-    _run(
-        [str(find_binary()), "reconcile", "--queue", str(queue), "--out", str(labels)],
-        out / "reconcile.log",
-    )
-    return labels
-
-
-def finetune(args: Args, method: str, seed: int, labels: Path, out: Path) -> Path:
-    run = out / f"{method}-s{seed}"
-    weights = run / "finetuned.pt"
-    if weights.exists():
-        return weights
-    run.mkdir(parents=True, exist_ok=True)
-    ft_method, ft_labels = ("seal", Path(args.gt)) if method == "ground-truth" else (method, labels)
-    cmd = [
-        sys.executable, "-m", "lookaround_models.detector.finetune", "--weights", args.weights,
-        "--labels", str(ft_labels), "--out-dir", str(run), "--method", ft_method, "--seed", str(seed),
-        "--epochs", str(args.epochs), "--batch-size", str(args.batch_size), "--threads", str(args.threads),
-    ]  # fmt: skip
-    t0 = time.monotonic()
-    _run(cmd, run / "finetune.log")
-    (run / "wall_s").write_text(f"{time.monotonic() - t0:.0f}\n")
-    return weights
-
-
-def evaluate(weights: Path, datasets: dict[str, str], cache: Path) -> dict:
-    if cache.exists():
-        return json.loads(cache.read_text())
-    import torch
-
-    from lookaround_models.detector.evaluate import evaluate_dataset
-    from lookaround_models.detector.model import load_weights
-
-    torch.set_num_threads(1)
-    model, _, _ = load_weights(weights)
-    result = {}
-    for name, root in datasets.items():
-        m, _, _ = evaluate_dataset(model, Path(root))
-        result[name] = {"box_ap50": m["box"]["ap50"], "mask_ap50": m["mask"]["ap50"], "images": m["images"]}
-    cache.write_text(json.dumps(result))
-    return result
 
 
 def markdown(results: dict, args: Args, wall_s: float) -> str:
@@ -117,53 +63,78 @@ def markdown(results: dict, args: Args, wall_s: float) -> str:
         "# Perception methods on one set of exploration sessions",
         "",
         f"`python -m lookaround_models.detector.compare {flags}` ({wall_s / 60:.0f} min of this run).",
-        "Box / mask AP@50 in %, mean ± standard deviation over fine-tune seeds; Δ = the paired difference",
-        "to the off-the-shelf detector.",
+        "Box / mask AP@50 in %, mean ± sample standard deviation over fine-tune seeds; Δ = the paired",
+        "difference to the off-the-shelf detector (mean over seeds, 95 % t-interval).",
         "",
         "| method | seeds | val box AP50 | test box AP50 | Δ test box | test mask AP50 | Δ test mask |",
         "|---|---:|---:|---:|---:|---:|---:|",
         f"| off-the-shelf | - | {100 * base['val']['box_ap50']:.2f} | {100 * base['test']['box_ap50']:.2f} "
         f"| - | {100 * base['test']['mask_ap50']:.2f} | - |",
     ]
-    for method, runs in results.items():
-        if method == "off-the-shelf" or not runs:
+    for method, runs in results["methods"].items():
+        if not runs:
             continue
 
-        def stat(split: str, key: str, delta: bool = False, runs=runs) -> str:
-            v = np.array([100 * r[split][key] for r in runs.values()])
-            if delta:
-                v = v - 100 * base[split][key]
-            sign = "+" if delta and v.mean() >= 0 else ""
-            return f"{sign}{v.mean():.2f} ± {v.std():.2f}"
+        def v(split: str, key: str, runs=runs) -> dict:
+            return {seed: 100 * r[split][key] for seed, r in runs.items()}
 
-        cells = [stat("val", "box_ap50"), stat("test", "box_ap50"), stat("test", "box_ap50", True)]
-        cells += [stat("test", "mask_ap50"), stat("test", "mask_ap50", True)]
+        def off(split: str, key: str, runs=runs) -> dict:
+            return {seed: 100 * base[split][key] for seed in runs}
+
+        cells = [mean_sd(v("val", "box_ap50")), mean_sd(v("test", "box_ap50"))]
+        cells += [paired(v("test", "box_ap50"), off("test", "box_ap50")), mean_sd(v("test", "mask_ap50"))]
+        cells += [paired(v("test", "mask_ap50"), off("test", "mask_ap50"))]
         lines.append(f"| {method} | {len(runs)} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
 def compare(args: Args) -> Path:
-    out = Path(args.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.monotonic()
-    datasets = {"val": args.val, "test": args.test}
-    results: dict = {"off-the-shelf": evaluate(Path(args.weights), datasets, out / "off-the-shelf.eval.json")}
     methods = [m for m in args.methods.split(",") if m]
-    unknown = set(methods) - set(METHODS)
-    if unknown:
-        raise SystemExit(f"--methods {sorted(unknown)}: expected some of {', '.join(METHODS)}")
-    labels = reconcile(args, out) if set(methods) - {"ground-truth"} else None
-    methods = [m for m in methods if m != "ground-truth" or args.gt]
-    results.update({m: {} for m in methods})
-    # Seed after seed, every method within a seed: a comparison cut short still compares the methods.
-    for seed in [int(s) for s in args.seeds.split(",")]:
-        for method in methods:
-            weights = finetune(args, method, seed, labels, out)
-            results[method][seed] = evaluate(weights, datasets, out / f"{method}-s{seed}" / "eval.json")
-            print(f"compare: {method} seed {seed}: {results[method][seed]}", flush=True)
-            doc = {"args": asdict(args), "results": results}
-            (out / "results.json").write_text(json.dumps(doc, indent=1))
-            (out / "results.md").write_text(markdown(results, args, time.monotonic() - t0))
+    if unknown := set(methods) - set(ALL_METHODS):
+        raise SystemExit(f"--methods {sorted(unknown)}: expected some of {', '.join(ALL_METHODS)}")
+    sessions = Path(args.sessions)
+    if not (sessions / "sessions.json").is_file():
+        raise SystemExit(f"--sessions {sessions}: no sessions.json (a detector.explore output directory)")
+    weights = Path(args.weights).resolve()
+    flags = json.loads(args.finetune_flags)
+    out = Path(args.out_dir).resolve()
+    root = str(out)
+    t0 = time.monotonic()
+    datasets = {"val": str(Path(args.val).resolve()), "test": str(Path(args.test).resolve())}
+    evaluate = {"datasets": {k: digest(Path(v) / "annotations.json") for k, v in datasets.items()},
+                "_datasets": datasets}  # fmt: skip
+    wdigest = digest(weights)
+    collect = {"sessions": digest(sessions / "sessions.json")}
+    label = Task("label", {"collect": collect, "frames": args.frames, "_collect_dir": str(sessions)}, root)
+    off = Task("evaluate", {**evaluate, "weights": wdigest, "_weights": str(weights)}, root)
+    runner = Runner(args.jobs, "")
+    try:
+        runner.map([label, off], "label and the off-the-shelf detector")
+        if label.result() is None or off.result() is None:
+            raise SystemExit(f"compare: {'; '.join(runner.errors)}")
+        cells = {}
+        for seed in [int(s) for s in args.seeds.split(",")]:
+            for method in methods:
+                ft = {"label": label.key, "method": method, "seed": seed, "epochs": args.epochs,
+                      "batch_size": args.batch_size, "weights": str(weights), "weights_digest": wdigest,
+                      "flags": flags, "_label_dir": str(label.dir)}  # fmt: skip
+                cells[method, seed] = Task(
+                    "cell", {"finetune": ft, "evaluate": evaluate, "_root": root}, root
+                )
+        runner.map(list(cells.values()), "fine-tune and evaluate")
+    finally:
+        runner.close()
+    results: dict = {
+        "off-the-shelf": off.result(),
+        "labels": label.result(),
+        "methods": {m: {} for m in methods},
+    }
+    for (method, seed), t in cells.items():
+        if (r := t.result()) is not None:
+            results["methods"][method][seed] = r
+    doc = {"args": asdict(args), "results": results, "errors": runner.errors}
+    (out / "results.json").write_text(json.dumps(doc, indent=1))
+    (out / "results.md").write_text(markdown(results, args, time.monotonic() - t0))
     print((out / "results.md").read_text())
     return out
 
