@@ -27,7 +27,8 @@ its output (its parameters, the content of the files it reads, the keys of the s
 is done when its ``result.json`` exists, and one cut short resumes (exploration per home, fine-tunes from
 their checkpoints). So a grid completes over several runs, and a changed input reruns only what depends on it.
 The stages of one phase are independent: they run on a local process pool (``--jobs``) or, given
-``--ray-address``, as Ray tasks (``local`` starts a one-machine Ray instance).
+``--ray-address``, as Ray tasks (``local`` starts a one-machine Ray instance; on a cluster, ``--out-dir`` and
+the checkout must be on a filesystem every node shares: the stages read each other's files).
 
 Writes ``table1.md`` (the table beside the paper's, mean ± standard deviation over seeds, the paired
 differences of Look Around + Disagreement Reconciliation to every other cell with a 95 % t-interval over the
@@ -41,11 +42,14 @@ import hashlib
 import json
 import math
 import os
+import shutil
+import signal
 import subprocess
 import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -151,8 +155,11 @@ SCALES = {
         val_homes=0,
         test_steps=20,
         rate_hz=4.0,
+        loss_policies=("lookaround-entropy",),
     ),
-    # This two-core machine in about two hours: 7 policies x 4 methods x 3 seeds = 84 fine-tunes of 64 frames.
+    # This two-core machine: 7 policies x 4 methods x 3 seeds = 84 cells (fine-tunes of 64 frames, ~2 min of a
+    # core each) and 21 collections (~2 min each) in about two hours; then the score ablation's 9 more of each
+    # (~25 min). The loss ablation is the full scale's (perception.md has it at 704 frames on frontier's).
     "small": Scale(
         policies=MAIN_POLICIES,
         seeds=3,
@@ -165,9 +172,9 @@ SCALES = {
         test_stride=6,
         val_homes=0,
         score_ablation=True,
-        loss_policies=("lookaround-entropy",),
     ),
-    # The paper's protocol on a bigger machine: 5 homes x 300 steps per collection, every frame kept.
+    # The paper's protocol on a bigger machine: 5 homes x 300 steps per collection (frontier: ~700 keyframes),
+    # 600 kept; the paper kept 7,500 frames per policy.
     "full": Scale(
         policies=MAIN_POLICIES,
         seeds=3,
@@ -272,11 +279,18 @@ def execute(task: Task) -> dict:
 
 
 def execute_or_error(task: Task) -> dict:
-    """``execute``, a failure returned as ``{"_error": ...}`` so that one broken cell does not stop a grid."""
+    """``execute``, a failure returned as ``{"_error": ...}`` so that one broken cell does not stop a grid
+    (``SystemExit`` included: the stages' tools raise it for bad input; Ctrl-C still stops the run)."""
     try:
         return execute(task)
-    except Exception as e:  # reported per stage, with its log
+    except KeyboardInterrupt:
+        raise
+    except BaseException as e:  # reported per stage, with its log
         return {"_error": f"{type(e).__name__}: {e} (log: {task.dir / 'log'})", "_cached": False}
+
+
+def _lost(task: Task, e: BaseException) -> dict:
+    return {"_error": f"the worker running it was lost ({type(e).__name__}: {e})", "_cached": False}
 
 
 class Runner:
@@ -287,10 +301,14 @@ class Runner:
         if ray_address:
             import ray
 
+            env = {k: os.environ[k] for k in ("LOOKAROUND_BIN", "OMP_NUM_THREADS") if k in os.environ}
+            runtime_env = {"env_vars": env} if env else None
             if ray_address == "local":
-                ray.init(num_cpus=self.jobs, include_dashboard=False, log_to_driver=False)
+                ray.init(
+                    num_cpus=self.jobs, include_dashboard=False, log_to_driver=False, runtime_env=runtime_env
+                )
             else:
-                ray.init(address=ray_address, log_to_driver=False)
+                ray.init(address=ray_address, log_to_driver=False, runtime_env=runtime_env)
             self.ray = ray
             self.remote = ray.remote(num_cpus=1, max_retries=0)(execute_or_error)
         self.pool: ProcessPoolExecutor | None = None
@@ -302,7 +320,12 @@ class Runner:
         print(f"table1: {what}: {len(tasks)} stages, {len(tasks) - len(todo)} cached", flush=True)
         t0 = time.monotonic()
         if self.ray is not None:
-            results = self.ray.get([self.remote.remote(t) for t in tasks])
+            results = []
+            for t, ref in [(t, self.remote.remote(t)) for t in tasks]:
+                try:
+                    results.append(self.ray.get(ref))
+                except Exception as e:  # a worker killed (OOM, node lost): that task fails, not the grid
+                    results.append(_lost(t, e))
         elif self.jobs == 1 or len(todo) <= 1:
             results = [execute_or_error(t) for t in tasks]
         else:
@@ -310,7 +333,16 @@ class Runner:
             # clean rather than as a copy of this process.
             if self.pool is None:
                 self.pool = ProcessPoolExecutor(self.jobs, mp_context=get_context("spawn"))
-            results = list(self.pool.map(execute_or_error, tasks))
+            futures = [(t, self.pool.submit(execute_or_error, t)) for t in tasks]
+            results = []
+            for t, f in futures:
+                try:
+                    results.append(f.result())
+                except BrokenProcessPool as e:  # a worker died (OOM kill): its tasks fail, a new pool follows
+                    results.append(_lost(t, e))
+            if any("_error" in r and "worker running it was lost" in r["_error"] for r in results):
+                self.pool.shutdown(wait=False, cancel_futures=True)
+                self.pool = None
         for t, r in zip(tasks, results, strict=True):
             if "_error" in r:
                 self.errors.append(f"{t.stage} {t.key}: {r['_error']}")
@@ -358,7 +390,7 @@ def run_collect(p: dict, out: Path) -> dict:
 
     _, policy, model = POLICIES[p["policy"]]
     args = ExploreArgs(
-        weights=p["weights"],
+        weights=p["_weights"],
         split="train",
         domain="B",
         homes=p["homes"],
@@ -424,12 +456,19 @@ def run_label(p: dict, out: Path) -> dict:
     collect = Path(p["_collect_dir"])
     reconciled = out / "reconciled"
     if not (reconciled / "annotations.json").exists():
-        if reconciled.exists():
-            import shutil
-
-            shutil.rmtree(reconciled)  # a reconcile cut short: it wants an empty directory
-        cmd = [str(find_binary()), "reconcile", "--queue", str(collect / "queue"), "--out", str(reconciled)]
-        subprocess.run(cmd, check=True, stdout=sys.stdout, stderr=sys.stdout)
+        # Exactly the sessions explore finished (a home cut short may have left one in the queue), into a
+        # directory renamed only when every one of them was labelled.
+        names = [s["session"] for s in json.loads((collect / "sessions.json").read_text())["sessions"]]
+        partial = out / "reconciled.partial"
+        shutil.rmtree(partial, ignore_errors=True)
+        cmd = [str(find_binary()), "reconcile", "--queue", str(collect / "queue"), "--out", str(partial)]
+        subprocess.run(
+            [*cmd, "--sessions", ",".join(names)], check=True, stdout=sys.stdout, stderr=sys.stdout
+        )
+        failed = json.loads((partial / "annotations.json").read_text())["reconcile"].get("sessions_failed")
+        if failed:
+            raise RuntimeError(f"{partial}: sessions not labelled: {failed}")
+        os.replace(partial, reconciled)
     coco = json.loads((reconciled / "annotations.json").read_text())
     images = sorted(coco["images"], key=lambda im: (im["session"], im["sequence"]))
     kept = [images[i] for i in spread(len(images), p["frames"])]
@@ -463,8 +502,9 @@ def run_finetune(p: dict, out: Path) -> dict:
         else (method, {})
     )
     labels = Path(p["_label_dir"]) / ("truth" if method == "ground-truth" else "pseudo")
+    flags = {**p["flags"], **flags}
     args = FinetuneArgs(
-        weights=p["weights"],
+        weights=p["_weights"],
         labels=str(labels),
         out_dir=str(out / "run"),
         method=base,
@@ -473,9 +513,13 @@ def run_finetune(p: dict, out: Path) -> dict:
         batch_size=p["batch_size"],
         threads=1,
         **flags,
-        **p["flags"],
     )
-    weights = finetune(args)
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        weights = finetune(args)
+    finally:  # finetune installs its own (stop at the next step); a grid run in this process keeps Ctrl-C
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
     if weights is None:
         raise RuntimeError(f"{out}: the fine-tune stopped before its last step (see {out / 'log'})")
     from lookaround_models.curves import Curves
@@ -535,8 +579,12 @@ def grid(args: Args) -> dict:
     policies = list(s.policies) + [p for p in SCORE_POLICIES if s.score_ablation and p not in s.policies]
     model_digest = {p: digest(POLICY_DIR / POLICIES[p][2]) if POLICIES[p][2] else "" for p in policies}
     wdigest = digest(weights)
+    # The binary is not in the keys (every rebuild would void the cache): a changed daemon, simulator or
+    # reconcile wants a new --out-dir. The appearance domain's config is.
+    appearance = digest(MODELS_DIR / "detector_b.toml")
     runner = Runner(args.jobs, args.ray_address)
-    results: dict = {"scale": asdict(s), "cells": {}, "collections": {}}
+    results: dict = {"scale": asdict(s), "cells": {}, "collections": {}, "stages_run": 0, "stages_cached": 0}
+    results["errors"] = runner.errors
     try:
         # Datasets: the test homes (and the validation homes, at a scale that has them).
         splits = {"test": s.test_homes} | ({"val": s.val_homes} if s.val_homes else {})
@@ -548,6 +596,7 @@ def grid(args: Args) -> dict:
                     "homes": n,
                     "stride": s.test_stride,
                     "steps": s.test_steps,
+                    "appearance": appearance,
                     "_port": args.port_base + 900 + i,
                 },
                 root,
@@ -564,7 +613,8 @@ def grid(args: Args) -> dict:
                     {
                         "policy": policy,
                         "model": model_digest[policy],
-                        "weights": str(weights),
+                        "appearance": appearance,
+                        "_weights": str(weights),
                         "weights_digest": wdigest,
                         "homes": s.homes,
                         "first_home": seed * s.homes,
@@ -629,7 +679,7 @@ def grid(args: Args) -> dict:
                         "seed": seed,
                         "epochs": s.epochs,
                         "batch_size": s.batch_size,
-                        "weights": str(weights),
+                        "_weights": str(weights),
                         "weights_digest": wdigest,
                         "flags": s.finetune_flags,
                         "_label_dir": str(lt.dir),
@@ -644,7 +694,6 @@ def grid(args: Args) -> dict:
     finally:
         runner.close()
     results["stages_run"], results["stages_cached"] = runner.ran, runner.cached
-    results["errors"] = runner.errors
     return results
 
 
@@ -652,7 +701,22 @@ def grid(args: Args) -> dict:
 # The report
 
 #: Two-sided 95 % Student t quantiles by degrees of freedom.
-T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262, 10: 2.228}
+T95 = {
+    1: 12.706,
+    2: 4.303,
+    3: 3.182,
+    4: 2.776,
+    5: 2.571,
+    6: 2.447,
+    7: 2.365,
+    8: 2.306,
+    9: 2.262,
+    10: 2.228,
+    12: 2.179,
+    15: 2.131,
+    20: 2.086,
+    30: 2.042,
+}
 
 
 def values(results: dict, policy: str, method: str, split: str = "test", key: str = "box_ap50") -> dict:
@@ -680,7 +744,9 @@ def paired(a: dict, b: dict) -> str:
     d = np.array([a[s] - b[s] for s in seeds])
     if len(d) == 1:
         return f"{d[0]:+.2f} (1 seed)"
-    half = T95.get(len(d) - 1, 1.96) * d.std(ddof=1) / math.sqrt(len(d))
+    dof = len(d) - 1
+    t = T95[max(k for k in T95 if k <= dof)] if dof <= 30 else 1.96  # the nearest tabled dof below: wider
+    half = t * d.std(ddof=1) / math.sqrt(len(d))
     return f"{d.mean():+.2f} [{d.mean() - half:+.2f}, {d.mean() + half:+.2f}]"
 
 
@@ -727,10 +793,12 @@ def markdown(results: dict, args: Args, wall_s: float, commit: str) -> str:
             for m in METHODS
         ]
         lines.append(f"| {POLICIES[p][0]} | " + " | ".join(cells) + " |")
-    lines.append(
-        f"| off-the-shelf | {paired(ours, {k: off_test for k in ours})} (the paper: "
-        f"+{PAPER_TABLE1['lookaround-entropy'][2] - PAPER_OFF_THE_SHELF:.2f}) | | | |"
-    )
+    lines += [
+        "",
+        f"Look Around + Disagreement Reconciliation minus the off-the-shelf detector: "
+        f"{paired(ours, {k: off_test for k in ours})} (the paper: "
+        f"+{PAPER_TABLE1['lookaround-entropy'][2] - PAPER_OFF_THE_SHELF:.2f}).",
+    ]
     lines += [
         "",
         "Mask mAP@50, same cells:",
@@ -789,7 +857,7 @@ def figure(results: dict, args: Args, path: Path) -> None:
     img = Image.new("RGB", (w, h), "white")
     d = ImageDraw.Draw(img)
     vals = [np.array(list(values(results, p, m).values()) or [0.0]) for p in s.policies for m in METHODS]
-    hi = max(10.0, math.ceil(max(v.mean() + v.std() for v in vals) / 10) * 10)
+    hi = max(10.0, math.ceil(max(v.mean() + (v.std(ddof=1) if len(v) > 1 else 0) for v in vals) / 10) * 10)
 
     def y(v: float) -> float:
         return h - bottom - (h - bottom - top) * v / hi
@@ -843,7 +911,7 @@ def table1(args: Args) -> dict:
     text = markdown(results, args, time.monotonic() - t0, commit)
     (out / "table1.md").write_text(text)
     figure(results, args, out / "table1.png")
-    if args.report:
+    if args.report and not args.only:  # a partial run does not overwrite the committed table
         report = Path(args.report)
         report.parent.mkdir(parents=True, exist_ok=True)
         report.write_text(text)

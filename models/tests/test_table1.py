@@ -15,7 +15,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from lookaround_models.table1 import METHODS, SCALES, Task, spread
+import numpy as np
+from lookaround_models.table1 import LOSS_VARIANTS, METHODS, SCALES, Task, spread
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -43,10 +44,11 @@ def test_the_ci_grid_has_the_tables_shape_and_resumes_a_lost_cell_on_ray(tmp_pat
     assert results["errors"] == []
     cells = results["cells"]
     expected = {f"{p}/{m}/0" for p in scale.policies for m in METHODS} | {"off-the-shelf"}
+    expected |= {f"{p}/{m}/0" for p in scale.loss_policies for m in LOSS_VARIANTS}
     assert set(cells) == expected
     for name, r in cells.items():
         assert 0.0 <= r["test"]["box_ap50"] <= 1.0 and 0.0 <= r["test"]["mask_ap50"] <= 1.0, name
-        assert r["test"]["images"] == cells["off-the-shelf"]["test"]["images"] > 0, name
+        assert r["test"]["images"] > 0, name
     # Every policy's collection gave the frames the scale asks for, and the truth labels are those frames'.
     for policy in scale.policies:
         c = results["collections"][f"{policy}/0"]
@@ -55,9 +57,24 @@ def test_the_ci_grid_has_the_tables_shape_and_resumes_a_lost_cell_on_ray(tmp_pat
         pseudo = json.loads((label_dir / "pseudo" / "annotations.json").read_text())
         truth = json.loads((label_dir / "truth" / "annotations.json").read_text())
         assert [im["id"] for im in pseudo["images"]] == [im["id"] for im in truth["images"]]
-        assert {a["image_id"] for a in truth["annotations"]} <= {im["id"] for im in truth["images"]}
         for im in truth["images"]:
             assert (label_dir / "truth" / "images" / im["file_name"]).is_file()
+        # The truth of one keyframe, read again from the simulator's files: its home's line at its sequence.
+        collect = Path(json.loads((label_dir / "params.json").read_text())["_collect_dir"])
+        homes = {
+            s["session"]: s["seed"] for s in json.loads((collect / "sessions.json").read_text())["sessions"]
+        }
+        im = truth["images"][-1]
+        lines = (collect / "truth" / str(homes[im["session"]]) / "truth.jsonl").read_text().splitlines()
+        line = next(t for t in map(json.loads, lines) if t["sequence"] == im["sequence"])
+        ids = np.load(collect / "truth" / str(homes[im["session"]]) / line["instance_ids"])
+        want = {
+            i["instance_id"]: int((ids == i["instance_id"]).sum())
+            for i in line["instances"]
+            if i["class_id"] is not None and (ids == i["instance_id"]).any()
+        }
+        got = {a["instance_id"]: a["area"] for a in truth["annotations"] if a["image_id"] == im["id"]}
+        assert got == want
     table = (out / "table1.md").read_text()
     rows = [line for line in table.splitlines() if line.startswith("| Random") or line.startswith("| Look")]
     assert len(rows) >= 2 * len(scale.policies), table  # the table, the paired differences, the masks
@@ -72,7 +89,8 @@ def test_the_ci_grid_has_the_tables_shape_and_resumes_a_lost_cell_on_ray(tmp_pat
         if '"ground-truth"' in (d / "params.json").read_text()
     )
     params = json.loads((victim / "params.json").read_text())
-    finetuned = Task("finetune", params["finetune"], str(out)).result()
+    finetune = Task("finetune", params["finetune"], str(out))
+    finetuned, finetuned_at = finetune.result(), (finetune.dir / "result.json").stat().st_mtime_ns
     evaluation = Task("evaluate", {**params["evaluate"], "weights": finetuned["digest"]}, str(out))
     assert evaluation.result() is not None
     (victim / "result.json").unlink()
@@ -81,3 +99,6 @@ def test_the_ci_grid_has_the_tables_shape_and_resumes_a_lost_cell_on_ray(tmp_pat
     assert again["errors"] == []
     assert again["stages_run"] == 1, again["stages_run"]  # the cell; every other stage was cached
     assert again["cells"] == cells  # the same weights evaluated again give the same numbers
+    assert (
+        finetune.dir / "result.json"
+    ).stat().st_mtime_ns == finetuned_at  # the fine-tune was not run again

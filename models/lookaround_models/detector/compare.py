@@ -116,7 +116,7 @@ def compare(args: Args) -> Path:
         for seed in [int(s) for s in args.seeds.split(",")]:
             for method in methods:
                 ft = {"label": label.key, "method": method, "seed": seed, "epochs": args.epochs,
-                      "batch_size": args.batch_size, "weights": str(weights), "weights_digest": wdigest,
+                      "batch_size": args.batch_size, "_weights": str(weights), "weights_digest": wdigest,
                       "flags": flags, "_label_dir": str(label.dir)}  # fmt: skip
                 cells[method, seed] = Task(
                     "cell", {"finetune": ft, "evaluate": evaluate, "_root": root}, root
@@ -134,7 +134,11 @@ def compare(args: Args) -> Path:
             results["methods"][method][seed] = r
     doc = {"args": asdict(args), "results": results, "errors": runner.errors}
     (out / "results.json").write_text(json.dumps(doc, indent=1))
-    (out / "results.md").write_text(markdown(results, args, time.monotonic() - t0))
+    text = markdown(results, args, time.monotonic() - t0)
+    if runner.errors:
+        text += f"\n**{len(runner.errors)} stage(s) failed** (run again to retry them):\n\n"
+        text += "".join(f"- {e}\n" for e in runner.errors)
+    (out / "results.md").write_text(text)
     print((out / "results.md").read_text())
     return out
 
