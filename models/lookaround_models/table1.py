@@ -758,9 +758,11 @@ def markdown(results: dict, args: Args, wall_s: float, commit: str) -> str:
     lines = [
         "# Table 1: exploration policy x perception method (box mAP@50 on the domain-B test homes)",
         "",
-        f"`lookaround-table1 --scale {args.scale}` at commit {commit}: {wall_s:.0f} s of this run",
-        f"({results['stages_run']} stages run, {results['stages_cached']} cached; a run resumes from the",
-        f"cache). Scale `{args.scale}`: per collection {s.homes} training home(s) x {s.steps} steps,",
+        f"`lookaround-table1 --scale {args.scale}` at commit {commit}. This run: {wall_s / 60:.1f} min,",
+        f"{results['stages_run']} stages run, {results['stages_cached']} cached; all",
+        f"{results['runs']['count']} run(s) of this grid: {results['runs']['wall_s'] / 60:.0f} min of wall",
+        f"time, the stages' {results['stage_core_s'] / 3600:.1f} core-hours (one core each).",
+        f"Scale `{args.scale}`: per collection {s.homes} training home(s) x {s.steps} steps,",
         f"{s.frames} keyframes kept per collection; fine-tune {s.epochs:g} epochs, batch {s.batch_size};",
         f"{s.seeds} seed(s) (seed r: homes r*{s.homes}.., fine-tune seed r); test: {s.test_homes} homes,",
         f"every {s.test_stride}th frame. Off-the-shelf detector: **{off_test:.2f}** (the paper:",
@@ -907,8 +909,23 @@ def table1(args: Args) -> dict:
         ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         commit = "unknown"
+    wall_s = time.monotonic() - t0
+    with open(out / "runs.jsonl", "a") as f:  # every run of this grid: the wall time it took to complete
+        row = {"ended": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "wall_s": round(wall_s, 1)}
+        f.write(json.dumps({**row, "commit": commit, "stages_run": results["stages_run"]}) + "\n")
+    runs = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines() if line]
+    results["runs"] = {"count": len(runs), "wall_s": round(sum(r["wall_s"] for r in runs), 1)}
+    # The stages' own time (one core each), the cell stages left out: they are their fine-tune + evaluation.
+    results["stage_core_s"] = round(
+        sum(
+            json.loads(r.read_text()).get("wall_s", 0.0)
+            for r in (out / "cache").glob("*/*/result.json")
+            if r.parent.parent.name != "cell"
+        ),
+        1,
+    )
     (out / "results.json").write_text(json.dumps({"args": asdict(args), **results}, indent=1))
-    text = markdown(results, args, time.monotonic() - t0, commit)
+    text = markdown(results, args, wall_s, commit)
     (out / "table1.md").write_text(text)
     figure(results, args, out / "table1.png")
     if args.report and not args.only:  # a partial run does not overwrite the committed table
