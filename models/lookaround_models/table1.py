@@ -210,7 +210,9 @@ class Args:
     port_base: int = 7700
     """First UDP port of the collections' private loopback groups (collection i uses port_base + i)."""
     only: str = ""
-    """Only these phases, comma-separated (datasets, collect, label, finetune); '' = all, then the report."""
+    """Only these phases, comma-separated (datasets, collect, label, finetune), and OUT_DIR's report; or
+    'report': run nothing, write the report of what the cache holds to --report too (it counts the cells
+    done). '' = every phase, then the report."""
     report: str = "models/eval/table1.md"
     """Where the Markdown goes ('' = only OUT_DIR/table1.md); the figure goes beside it as .png."""
 
@@ -575,7 +577,13 @@ def grid(args: Args) -> dict:
     if not weights.is_file():
         raise SystemExit(f"--weights {args.weights}: no such file")
     root = str(Path(args.out_dir).resolve())
-    phases = set(args.only.split(",")) - {""} or {"datasets", "collect", "label", "finetune"}
+    phases = (
+        set(args.only.split(",")) - {"", "report"}
+        if args.only
+        else {"datasets", "collect", "label", "finetune"}
+    )
+    if unknown := phases - {"datasets", "collect", "label", "finetune"}:
+        raise SystemExit(f"--only {sorted(unknown)}: expected datasets, collect, label, finetune or report")
     policies = list(s.policies) + [p for p in SCORE_POLICIES if s.score_ablation and p not in s.policies]
     model_digest = {p: digest(POLICY_DIR / POLICIES[p][2]) if POLICIES[p][2] else "" for p in policies}
     wdigest = digest(weights)
@@ -585,6 +593,10 @@ def grid(args: Args) -> dict:
     runner = Runner(args.jobs, args.ray_address)
     results: dict = {"scale": asdict(s), "cells": {}, "collections": {}, "stages_run": 0, "stages_cached": 0}
     results["errors"] = runner.errors
+    extra = [p for p in policies if p not in s.policies]
+    results["cells_planned"] = s.seeds * (
+        len(s.policies) * len(METHODS) + len(extra) + len(s.loss_policies) * len(LOSS_VARIANTS)
+    )
     try:
         # Datasets: the test homes (and the validation homes, at a scale that has them).
         splits = {"test": s.test_homes} | ({"val": s.val_homes} if s.val_homes else {})
@@ -729,11 +741,13 @@ def values(results: dict, policy: str, method: str, split: str = "test", key: st
     return out
 
 
-def mean_sd(v: dict) -> str:
+def mean_sd(v: dict, seeds: int = 0) -> str:
+    """Mean ± sample standard deviation of a cell's seeds; "(n = k)" when it has fewer than ``seeds``."""
     if not v:
         return "—"
     a = np.array(list(v.values()))
-    return f"{a.mean():.2f} ± {a.std(ddof=1):.2f}" if len(a) > 1 else f"{a.mean():.2f}"
+    text = f"{a.mean():.2f} ± {a.std(ddof=1):.2f}" if len(a) > 1 else f"{a.mean():.2f}"
+    return text + (f" (n = {len(a)})" if len(a) < seeds else "")
 
 
 def paired(a: dict, b: dict) -> str:
@@ -770,13 +784,25 @@ def markdown(results: dict, args: Args, wall_s: float, commit: str) -> str:
         "parentheses. Nothing here was chosen on the test homes: the fine-tune's settings are",
         "`lookaround-finetune`'s defaults, chosen on val-B.",
         "",
+    ]
+    done = len(results["cells"]) - ("off-the-shelf" in results["cells"])
+    if done < results["cells_planned"]:
+        lines += [
+            f"**Partial: {done} of {results['cells_planned']} cells are done** (the main table's seeds",
+            "first; `lookaround-table1` again completes it from the cache); a cell with fewer seeds than the",
+            "scale's says how many it has (n = ...).",
+            "",
+        ]
+    lines += [
         "| policy | frames | " + " | ".join(METHOD_NAMES[m] for m in METHODS) + " |",
         "|---|---:|" + "---:|" * len(METHODS),
     ]
     for p in main:
         frames = [r["frames"] for k, r in results["collections"].items() if k.split("/")[0] == p]
         paper = PAPER_TABLE1.get(p, (None,) * 4)
-        cells = [f"{mean_sd(values(results, p, m))} ({pp})" for m, pp in zip(METHODS, paper, strict=True)]
+        cells = [
+            f"{mean_sd(values(results, p, m), s.seeds)} ({pp})" for m, pp in zip(METHODS, paper, strict=True)
+        ]
         lines.append(
             f"| {POLICIES[p][0]} | {'/'.join(map(str, frames)) or '—'} | " + " | ".join(cells) + " |"
         )
@@ -811,7 +837,7 @@ def markdown(results: dict, args: Args, wall_s: float, commit: str) -> str:
     for p in main:
         lines.append(
             f"| {POLICIES[p][0]} | "
-            + " | ".join(mean_sd(values(results, p, m, key="mask_ap50")) for m in METHODS)
+            + " | ".join(mean_sd(values(results, p, m, key="mask_ap50"), s.seeds) for m in METHODS)
             + " |"
         )
     if s.score_ablation:
@@ -823,7 +849,9 @@ def markdown(results: dict, args: Args, wall_s: float, commit: str) -> str:
             "|---|---:|---:|",
         ]
         for p in SCORE_POLICIES:
-            lines.append(f"| {POLICIES[p][0]} | {mean_sd(values(results, p, 'ours'))} | {PAPER_SCORES[p]} |")
+            lines.append(
+                f"| {POLICIES[p][0]} | {mean_sd(values(results, p, 'ours'), s.seeds)} | {PAPER_SCORES[p]} |"
+            )
     if s.loss_policies:
         cols = ["ours-no-im", "ours-a0", "ours-a0.1", "ours", "ours-a1"]
         lines += [
@@ -838,7 +866,7 @@ def markdown(results: dict, args: Args, wall_s: float, commit: str) -> str:
             lines.append(
                 f"| {POLICIES[p][0]} | "
                 + " | ".join(
-                    f"{mean_sd(values(results, p, c))}" + (f" ({paper[c]})" if c in paper else "")
+                    f"{mean_sd(values(results, p, c), s.seeds)}" + (f" ({paper[c]})" if c in paper else "")
                     for c in cols
                 )
                 + " |"
@@ -928,7 +956,7 @@ def table1(args: Args) -> dict:
     text = markdown(results, args, wall_s, commit)
     (out / "table1.md").write_text(text)
     figure(results, args, out / "table1.png")
-    if args.report and not args.only:  # a partial run does not overwrite the committed table
+    if args.report and args.only in ("", "report"):  # a run of some phases does not overwrite the table
         report = Path(args.report)
         report.parent.mkdir(parents=True, exist_ok=True)
         report.write_text(text)
