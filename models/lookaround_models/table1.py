@@ -37,26 +37,17 @@ seeds, the ablations), ``table1.png`` (mAP per policy x method with error bars) 
 
 from __future__ import annotations
 
-import contextlib
-import hashlib
 import json
 import math
-import os
-import shutil
-import signal
 import subprocess
-import sys
 import time
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
 
 from lookaround_models.cli import dataclass_parser
+from lookaround_models.detector.stages import LOSS_VARIANTS, METHODS, Runner, Task, digest, mean_sd, paired
 
 MODELS_DIR = Path(__file__).resolve().parents[1]
 POLICY_DIR = MODELS_DIR / "policies"
@@ -76,14 +67,6 @@ POLICIES = {
 }
 MAIN_POLICIES = ("random", "frontier", "coverage", "curiosity", "seal", "informative", "lookaround-entropy")
 SCORE_POLICIES = ("lookaround-entropy", "lookaround-cosine", "lookaround-euclidean", "lookaround-count")
-METHODS = ("self-training", "seal", "ours", "ground-truth")
-#: Table 2's loss ablation: method variant -> lookaround-finetune flags on top of ``--method ours``.
-LOSS_VARIANTS = {
-    "ours-no-im": {"triplet_weight": 0.0},
-    "ours-a0": {"alpha": 0.0},
-    "ours-a0.1": {"alpha": 0.1},
-    "ours-a1": {"alpha": 1.0},
-}
 METHOD_NAMES = {
     "self-training": "Self-training",
     "seal": "SEAL perc.",
@@ -218,353 +201,6 @@ class Args:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# The cache
-
-
-def digest(path: str | Path) -> str:
-    """sha256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def _public(v):
-    """``v`` without the keys that start with ``_`` (where things are, not what they are), at any depth."""
-    if isinstance(v, dict):
-        return {k: _public(x) for k, x in v.items() if not k.startswith("_")}
-    return v
-
-
-def stage_key(stage: str, params: dict) -> str:
-    blob = json.dumps({"stage": stage, **_public(params)}, sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
-
-
-@dataclass(frozen=True)
-class Task:
-    """One stage to run: ``run(params, stage_dir)`` writes its files there and returns its result."""
-
-    stage: str
-    params: dict
-    root: str
-
-    @property
-    def key(self) -> str:
-        return stage_key(self.stage, self.params)
-
-    @property
-    def dir(self) -> Path:
-        return Path(self.root) / "cache" / self.stage / self.key
-
-    def result(self) -> dict | None:
-        path = self.dir / "result.json"
-        return json.loads(path.read_text()) if path.exists() else None
-
-
-def execute(task: Task) -> dict:
-    """Runs ``task`` unless its result is cached; its prints go to its ``log``."""
-    done = task.result()
-    if done is not None:
-        return {**done, "_cached": True}
-    task.dir.mkdir(parents=True, exist_ok=True)
-    (task.dir / "params.json").write_text(json.dumps(task.params, indent=1, sort_keys=True, default=str))
-    t0 = time.monotonic()
-    with open(task.dir / "log", "a") as log, contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
-        result = STAGES[task.stage](task.params, task.dir)
-    result = {**result, "wall_s": round(time.monotonic() - t0, 1)}
-    tmp = task.dir / "result.json.tmp"
-    tmp.write_text(json.dumps(result, indent=1))
-    os.replace(tmp, task.dir / "result.json")
-    return {**result, "_cached": False}
-
-
-def execute_or_error(task: Task) -> dict:
-    """``execute``, a failure returned as ``{"_error": ...}`` so that one broken cell does not stop a grid
-    (``SystemExit`` included: the stages' tools raise it for bad input; Ctrl-C still stops the run)."""
-    try:
-        return execute(task)
-    except KeyboardInterrupt:
-        raise
-    except BaseException as e:  # reported per stage, with its log
-        return {"_error": f"{type(e).__name__}: {e} (log: {task.dir / 'log'})", "_cached": False}
-
-
-def _lost(task: Task, e: BaseException) -> dict:
-    return {"_error": f"the worker running it was lost ({type(e).__name__}: {e})", "_cached": False}
-
-
-class Runner:
-    """Runs phases of independent tasks on a local process pool or on Ray."""
-
-    def __init__(self, jobs: int, ray_address: str):
-        self.jobs, self.ray = max(1, jobs), None
-        if ray_address:
-            import ray
-
-            env = {k: os.environ[k] for k in ("LOOKAROUND_BIN", "OMP_NUM_THREADS") if k in os.environ}
-            runtime_env = {"env_vars": env} if env else None
-            if ray_address == "local":
-                ray.init(
-                    num_cpus=self.jobs, include_dashboard=False, log_to_driver=False, runtime_env=runtime_env
-                )
-            else:
-                ray.init(address=ray_address, log_to_driver=False, runtime_env=runtime_env)
-            self.ray = ray
-            self.remote = ray.remote(num_cpus=1, max_retries=0)(execute_or_error)
-        self.pool: ProcessPoolExecutor | None = None
-        self.ran = self.cached = 0
-        self.errors: list[str] = []
-
-    def map(self, tasks: list[Task], what: str) -> list[dict]:
-        todo = [t for t in tasks if t.result() is None]
-        print(f"table1: {what}: {len(tasks)} stages, {len(tasks) - len(todo)} cached", flush=True)
-        t0 = time.monotonic()
-        if self.ray is not None:
-            results = []
-            for t, ref in [(t, self.remote.remote(t)) for t in tasks]:
-                try:
-                    results.append(self.ray.get(ref))
-                except Exception as e:  # a worker killed (OOM, node lost): that task fails, not the grid
-                    results.append(_lost(t, e))
-        elif self.jobs == 1 or len(todo) <= 1:
-            results = [execute_or_error(t) for t in tasks]
-        else:
-            # One pool for the whole grid (a worker imports torch once); spawn, not fork: a worker starts
-            # clean rather than as a copy of this process.
-            if self.pool is None:
-                self.pool = ProcessPoolExecutor(self.jobs, mp_context=get_context("spawn"))
-            futures = [(t, self.pool.submit(execute_or_error, t)) for t in tasks]
-            results = []
-            for t, f in futures:
-                try:
-                    results.append(f.result())
-                except BrokenProcessPool as e:  # a worker died (OOM kill): its tasks fail, a new pool follows
-                    results.append(_lost(t, e))
-            if any("_error" in r and "worker running it was lost" in r["_error"] for r in results):
-                self.pool.shutdown(wait=False, cancel_futures=True)
-                self.pool = None
-        for t, r in zip(tasks, results, strict=True):
-            if "_error" in r:
-                self.errors.append(f"{t.stage} {t.key}: {r['_error']}")
-                print(f"table1: {what}: FAILED {r['_error']}", flush=True)
-        ran = sum(1 for r in results if not r["_cached"] and "_error" not in r)
-        self.ran += ran
-        self.cached += len(results) - ran
-        if ran:
-            print(f"table1: {what}: {ran} run in {time.monotonic() - t0:.0f} s", flush=True)
-        return results
-
-    def close(self) -> None:
-        if self.pool is not None:
-            self.pool.shutdown()
-        if self.ray is not None:
-            self.ray.shutdown()
-
-
-# ---------------------------------------------------------------------------------------------------------
-# The stages (each runs in a worker: imports of torch and friends happen here)
-
-
-def run_dataset(p: dict, out: Path) -> dict:
-    from lookaround_models.detector.dataset import Args as DatasetArgs
-    from lookaround_models.detector.dataset import build
-
-    args = DatasetArgs(
-        split=p["split"],
-        domain="B",
-        homes=p["homes"],
-        steps=p["steps"],
-        frame_stride=p["stride"],
-        jobs=1,
-        port_base=p["_port"],
-        out_dir=str(out),
-    )
-    root = build(args)
-    coco = json.loads((root / "annotations.json").read_text())
-    return {"root": str(root), "images": len(coco["images"])}
-
-
-def run_collect(p: dict, out: Path) -> dict:
-    from lookaround_models.detector.explore import Args as ExploreArgs
-    from lookaround_models.detector.explore import explore
-
-    _, policy, model = POLICIES[p["policy"]]
-    args = ExploreArgs(
-        weights=p["_weights"],
-        split="train",
-        domain="B",
-        homes=p["homes"],
-        first_home=p["first_home"],
-        steps=p["steps"],
-        rate_hz=p["rate_hz"],
-        policy=policy,
-        model=str(POLICY_DIR / model) if model else "",
-        port=p["_port"],
-        out_dir=str(out),
-    )
-    explore(args)
-    sessions = json.loads((out / "sessions.json").read_text())["sessions"]
-    return {"sessions": [s["session"] for s in sessions], "homes": [s["seed"] for s in sessions]}
-
-
-def _link_images(dst: Path, images: Path) -> None:
-    dst.mkdir(parents=True, exist_ok=True)
-    link = dst / "images"
-    if not link.exists():
-        link.symlink_to(images.resolve())
-
-
-def spread(n: int, k: int) -> list[int]:
-    """``k`` indices of ``range(n)`` spread evenly, first and last included (all of them if ``k >= n``)."""
-    if k >= n:
-        return list(range(n))
-    if k == 1:
-        return [0]
-    return sorted({round(i * (n - 1) / (k - 1)) for i in range(k)})
-
-
-def truth_labels(coco: dict, collect_dir: Path) -> dict:
-    """The simulator's labels of ``coco``'s images (keyframes of the collection in ``collect_dir``): per image
-    the instance ids and objects in view its home's truth recorded at the frame's sequence."""
-    from lookaround_models.detector.dataset import Args as DatasetArgs
-    from lookaround_models.detector.dataset import annotate_frame
-
-    sessions = json.loads((collect_dir / "sessions.json").read_text())["sessions"]
-    seed_of = {s["session"]: s["seed"] for s in sessions}
-    truth: dict[int, dict[int, dict]] = {}
-    annotations = []
-    for im in coco["images"]:
-        seed = seed_of[im["session"]]
-        if seed not in truth:
-            lines = (collect_dir / "truth" / str(seed) / "truth.jsonl").read_text().splitlines()
-            truth[seed] = {(t := json.loads(line))["sequence"]: t for line in lines if line}
-        line = truth[seed].get(im["sequence"])
-        if line is None:
-            raise ValueError(f"{collect_dir}: home {seed} has no truth for keyframe {im['sequence']}")
-        ids = np.load(collect_dir / "truth" / str(seed) / line["instance_ids"])
-        if ids.shape != (im["height"], im["width"]):
-            raise ValueError(f"{collect_dir}: truth {ids.shape} for a {im['width']}x{im['height']} keyframe")
-        annotations += annotate_frame(line, ids, DatasetArgs(), im["id"])
-    for i, a in enumerate(annotations, start=1):
-        a["id"] = i
-    return {**coco, "annotations": annotations}
-
-
-def run_label(p: dict, out: Path) -> dict:
-    from lookaround_models.gym_env import find_binary
-
-    collect = Path(p["_collect_dir"])
-    reconciled = out / "reconciled"
-    if not (reconciled / "annotations.json").exists():
-        # Exactly the sessions explore finished (a home cut short may have left one in the queue), into a
-        # directory renamed only when every one of them was labelled.
-        names = [s["session"] for s in json.loads((collect / "sessions.json").read_text())["sessions"]]
-        partial = out / "reconciled.partial"
-        shutil.rmtree(partial, ignore_errors=True)
-        cmd = [str(find_binary()), "reconcile", "--queue", str(collect / "queue"), "--out", str(partial)]
-        subprocess.run(
-            [*cmd, "--sessions", ",".join(names)], check=True, stdout=sys.stdout, stderr=sys.stdout
-        )
-        failed = json.loads((partial / "annotations.json").read_text())["reconcile"].get("sessions_failed")
-        if failed:
-            raise RuntimeError(f"{partial}: sessions not labelled: {failed}")
-        os.replace(partial, reconciled)
-    coco = json.loads((reconciled / "annotations.json").read_text())
-    images = sorted(coco["images"], key=lambda im: (im["session"], im["sequence"]))
-    kept = [images[i] for i in spread(len(images), p["frames"])]
-    ids = {im["id"] for im in kept}
-    pseudo = {**coco, "images": kept, "annotations": [a for a in coco["annotations"] if a["image_id"] in ids]}
-    for name, doc in (("pseudo", pseudo), ("truth", truth_labels(pseudo, collect))):
-        _link_images(out / name, reconciled / "images")
-        (out / name / "annotations.json").write_text(json.dumps(doc))
-    return {
-        "keyframes": len(images),
-        "frames": len(kept),
-        "pseudo_labels": len(pseudo["annotations"]),
-        "truth_labels": sum(
-            1
-            for a in json.loads((out / "truth" / "annotations.json").read_text())["annotations"]
-            if not a["iscrowd"]
-        ),
-    }
-
-
-def run_finetune(p: dict, out: Path) -> dict:
-    from lookaround_models.detector.finetune import Args as FinetuneArgs
-    from lookaround_models.detector.finetune import finetune
-
-    method = p["method"]
-    base, flags = (
-        ("seal", {})
-        if method == "ground-truth"
-        else ("ours", LOSS_VARIANTS[method])
-        if method in LOSS_VARIANTS
-        else (method, {})
-    )
-    labels = Path(p["_label_dir"]) / ("truth" if method == "ground-truth" else "pseudo")
-    flags = {**p["flags"], **flags}
-    args = FinetuneArgs(
-        weights=p["_weights"],
-        labels=str(labels),
-        out_dir=str(out / "run"),
-        method=base,
-        seed=p["seed"],
-        epochs=p["epochs"],
-        batch_size=p["batch_size"],
-        threads=1,
-        **flags,
-    )
-    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        weights = finetune(args)
-    finally:  # finetune installs its own (stop at the next step); a grid run in this process keeps Ctrl-C
-        for sig, handler in handlers.items():
-            signal.signal(sig, handler)
-    if weights is None:
-        raise RuntimeError(f"{out}: the fine-tune stopped before its last step (see {out / 'log'})")
-    from lookaround_models.curves import Curves
-
-    Curves.at(out / "run").close()
-    return {"weights": str(weights), "digest": digest(weights)}
-
-
-def run_evaluate(p: dict, out: Path) -> dict:
-    import torch
-
-    from lookaround_models.detector.evaluate import evaluate_dataset
-    from lookaround_models.detector.model import load_weights
-
-    torch.set_num_threads(1)
-    model, _, _ = load_weights(Path(p["_weights"]))
-    result = {}
-    for name, root in p["_datasets"].items():
-        m, _, _ = evaluate_dataset(model, Path(root))
-        result[name] = {"box_ap50": m["box"]["ap50"], "mask_ap50": m["mask"]["ap50"], "images": m["images"]}
-    return result
-
-
-def run_cell(p: dict, out: Path) -> dict:
-    """A fine-tune and its evaluation: one task, so a cell runs on one worker from labels to numbers."""
-    ft = execute(Task("finetune", p["finetune"], p["_root"]))
-    ev = execute(
-        Task("evaluate", {**p["evaluate"], "weights": ft["digest"], "_weights": ft["weights"]}, p["_root"])
-    )
-    return {k: v for k, v in ev.items() if not k.startswith("_") and k != "wall_s"}
-
-
-STAGES: dict[str, Callable[[dict, Path], dict]] = {
-    "dataset": run_dataset,
-    "collect": run_collect,
-    "label": run_label,
-    "finetune": run_finetune,
-    "evaluate": run_evaluate,
-    "cell": run_cell,
-}
-
-
-# ---------------------------------------------------------------------------------------------------------
 # The grid
 
 
@@ -625,6 +261,8 @@ def grid(args: Args) -> dict:
                     {
                         "policy": policy,
                         "model": model_digest[policy],
+                        "_daemon_policy": POLICIES[policy][1],
+                        "_model_path": str(POLICY_DIR / POLICIES[policy][2]) if POLICIES[policy][2] else "",
                         "appearance": appearance,
                         "_weights": str(weights),
                         "weights_digest": wdigest,
@@ -712,24 +350,6 @@ def grid(args: Args) -> dict:
 # ---------------------------------------------------------------------------------------------------------
 # The report
 
-#: Two-sided 95 % Student t quantiles by degrees of freedom.
-T95 = {
-    1: 12.706,
-    2: 4.303,
-    3: 3.182,
-    4: 2.776,
-    5: 2.571,
-    6: 2.447,
-    7: 2.365,
-    8: 2.306,
-    9: 2.262,
-    10: 2.228,
-    12: 2.179,
-    15: 2.131,
-    20: 2.086,
-    30: 2.042,
-}
-
 
 def values(results: dict, policy: str, method: str, split: str = "test", key: str = "box_ap50") -> dict:
     """Seed -> value in % of one cell."""
@@ -739,29 +359,6 @@ def values(results: dict, policy: str, method: str, split: str = "test", key: st
         if p == policy and m == method and split in r:
             out[int(seed)] = 100 * r[split][key]
     return out
-
-
-def mean_sd(v: dict, seeds: int = 0) -> str:
-    """Mean ± sample standard deviation of a cell's seeds; "(n = k)" when it has fewer than ``seeds``."""
-    if not v:
-        return "—"
-    a = np.array(list(v.values()))
-    text = f"{a.mean():.2f} ± {a.std(ddof=1):.2f}" if len(a) > 1 else f"{a.mean():.2f}"
-    return text + (f" (n = {len(a)})" if len(a) < seeds else "")
-
-
-def paired(a: dict, b: dict) -> str:
-    """Mean of a - b over the seeds both have, with its 95 % t-interval."""
-    seeds = sorted(set(a) & set(b))
-    if not seeds:
-        return "—"
-    d = np.array([a[s] - b[s] for s in seeds])
-    if len(d) == 1:
-        return f"{d[0]:+.2f} (1 seed)"
-    dof = len(d) - 1
-    t = T95[max(k for k in T95 if k <= dof)] if dof <= 30 else 1.96  # the nearest tabled dof below: wider
-    half = t * d.std(ddof=1) / math.sqrt(len(d))
-    return f"{d.mean():+.2f} [{d.mean() - half:+.2f}, {d.mean() + half:+.2f}]"
 
 
 def markdown(results: dict, args: Args, wall_s: float, commit: str) -> str:

@@ -16,7 +16,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from lookaround_models.table1 import LOSS_VARIANTS, METHODS, SCALES, Task, spread
+from lookaround_models.detector.stages import LOSS_VARIANTS, METHODS, Task, spread
+from lookaround_models.table1 import SCALES
 
 ROOT = Path(__file__).resolve().parents[2]
 

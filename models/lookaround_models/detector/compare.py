@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from lookaround_models.cli import dataclass_parser
-from lookaround_models.table1 import LOSS_VARIANTS, METHODS, Runner, Task, digest, mean_sd, paired
+from lookaround_models.detector.stages import LOSS_VARIANTS, METHODS, Runner, Task, digest, mean_sd, paired
 
 ALL_METHODS = (*METHODS, *LOSS_VARIANTS)
 
