@@ -47,7 +47,16 @@ from pathlib import Path
 import numpy as np
 
 from lookaround_models.cli import dataclass_parser
-from lookaround_models.detector.stages import LOSS_VARIANTS, METHODS, Runner, Task, digest, mean_sd, paired
+from lookaround_models.detector.stages import (
+    LOSS_VARIANTS,
+    METHODS,
+    Runner,
+    Task,
+    digest,
+    label_quality,
+    mean_sd,
+    paired,
+)
 
 MODELS_DIR = Path(__file__).resolve().parents[1]
 POLICY_DIR = MODELS_DIR / "policies"
@@ -341,6 +350,11 @@ def grid(args: Args) -> dict:
             for name, t in zip(names, tasks, strict=True):
                 if (r := t.result()) is not None:
                     results["cells"][name] = {k: v for k, v in r.items() if k != "wall_s"}
+            # What the labels were worth: the map's and self-training's against the truth of the same frames.
+            for name, t in zip(names, tasks, strict=True):
+                policy, method, _ = name.split("/")
+                if what == "main" and method == "self-training":
+                    results["collections"][f"{policy}/{seed}"]["quality"] = labels_worth(t, label[policy])
     finally:
         runner.close()
     results["stages_run"], results["stages_cached"] = runner.ran, runner.cached
@@ -358,6 +372,23 @@ def values(results: dict, policy: str, method: str, split: str = "test", key: st
         p, m, seed = name.rsplit("/", 2) if name.count("/") == 2 else (None, None, None)
         if p == policy and m == method and split in r:
             out[int(seed)] = 100 * r[split][key]
+    return out
+
+
+def truth_per_frame(results: dict) -> float:
+    """True (non-crowd) objects per kept frame over every collection."""
+    frames = sum(c["frames"] for c in results["collections"].values())
+    return sum(c["truth_labels"] for c in results["collections"].values()) / max(frames, 1)
+
+
+def labels_worth(cell: Task, label: Task) -> dict:
+    """``label_quality`` of the map's labels and of self-training's (made by its fine-tune) on ``label``'s
+    frames; self-training's only once its fine-tune has made them."""
+    truth = json.loads((label.dir / "truth" / "annotations.json").read_text())
+    out = {"map": label_quality(json.loads((label.dir / "pseudo" / "annotations.json").read_text()), truth)}
+    st = Task("finetune", cell.params["finetune"], cell.root).dir / "run" / "self-training-labels"
+    if (st / "annotations.json").exists():
+        out["self-training"] = label_quality(json.loads((st / "annotations.json").read_text()), truth)
     return out
 
 
@@ -437,6 +468,25 @@ def markdown(results: dict, args: Args, wall_s: float, commit: str) -> str:
             + " | ".join(mean_sd(values(results, p, m, key="mask_ap50"), s.seeds) for m in METHODS)
             + " |"
         )
+    lines += [
+        "",
+        "What the labels were worth, against the simulator's truth of the same frames (mean over seeds):",
+        "labels per frame; precision and recall of labels paired one to one with true objects at mask IoU",
+        "≥ 0.5; the share of those pairs whose class is right. Truth has "
+        f"{truth_per_frame(results):.2f} objects per frame.",
+        "",
+        "| policy | keyframes | map: per frame | precision | recall | class | self-training: per frame "
+        "| precision | recall | class |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for p in main:
+        cs = [c for k, c in results["collections"].items() if k.split("/")[0] == p]
+        cells = [f"{np.mean([c['keyframes'] for c in cs]):.0f}" if cs else "—"]
+        for src in ("map", "self-training"):
+            q = [c["quality"][src] for c in cs if src in c.get("quality", {})]
+            for k in ("labels_per_image", "precision", "recall", "class_accuracy"):
+                cells.append(f"{np.nanmean([x[k] for x in q]):.2f}" if q else "—")
+        lines.append(f"| {POLICIES[p][0]} | " + " | ".join(cells) + " |")
     if s.score_ablation:
         lines += [
             "",

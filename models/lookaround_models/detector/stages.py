@@ -442,3 +442,46 @@ def paired(a: dict, b: dict) -> str:
     t = T95[max(k for k in T95 if k <= dof)] if dof <= 30 else 1.96  # the nearest tabled dof below: wider
     half = t * d.std(ddof=1) / math.sqrt(len(d))
     return f"{d.mean():+.2f} [{d.mean() - half:+.2f}, {d.mean() + half:+.2f}]"
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Label quality (what a row's labels were worth, against the simulator's truth of the same frames)
+
+
+def label_quality(labels: dict, truth: dict, iou: float = 0.5) -> dict:
+    """``labels`` (a COCO dataset's annotations over some images) against ``truth`` (the same images): per
+    image, labels and non-crowd truth objects are paired one to one, greedily by mask IoU (largest first),
+    a pair counting at IoU >= ``iou``; a label overlapping a crowd (ignored) truth object by ``iou`` is left
+    out. Returns labels per image, precision and recall of the pairs, and the share of pairs of the same
+    class (the label's class is right where its mask is)."""
+    from faster_coco_eval.core import mask as mask_util
+
+    by_image: dict[str, dict[int, list[dict]]] = {"l": {}, "t": {}}
+    for key, doc in (("l", labels), ("t", truth)):
+        for a in doc["annotations"]:
+            by_image[key].setdefault(a["image_id"], []).append(a)
+    n_labels = n_truth = pairs = same_class = 0
+    for im in truth["images"]:
+        ls, ts = by_image["l"].get(im["id"], []), by_image["t"].get(im["id"], [])
+        crowd = [t for t in ts if t["iscrowd"]]
+        ts = [t for t in ts if not t["iscrowd"]]
+        if crowd and ls:
+            m = np.asarray(mask_util.iou([a["segmentation"] for a in ls], [t["segmentation"] for t in crowd],
+                                         [1] * len(crowd)))  # fmt: skip
+            ls = [a for a, row in zip(ls, m.reshape(len(ls), len(crowd)), strict=True) if row.max() < iou]
+        n_labels, n_truth = n_labels + len(ls), n_truth + len(ts)
+        if not ls or not ts:
+            continue
+        m = np.asarray(mask_util.iou([a["segmentation"] for a in ls], [t["segmentation"] for t in ts],
+                                     [0] * len(ts))).reshape(len(ls), len(ts))  # fmt: skip
+        while m.size and m.max() >= iou:
+            i, j = np.unravel_index(np.argmax(m), m.shape)
+            pairs += 1
+            same_class += ls[i]["category_id"] == ts[j]["category_id"]
+            m[i, :], m[:, j] = -1.0, -1.0
+    return {
+        "labels_per_image": n_labels / max(len(truth["images"]), 1),
+        "precision": pairs / n_labels if n_labels else float("nan"),
+        "recall": pairs / n_truth if n_truth else float("nan"),
+        "class_accuracy": same_class / pairs if pairs else float("nan"),
+    }
