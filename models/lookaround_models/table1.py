@@ -325,7 +325,7 @@ def grid(args: Args) -> dict:
             for policy, lt in label.items():
                 if (r := lt.result()) is None:
                     continue
-                results["collections"][f"{policy}/{seed}"] = r
+                results["collections"].setdefault(f"{policy}/{seed}", dict(r))
                 if what == "main":
                     methods = list(METHODS)
                 else:
@@ -485,7 +485,8 @@ def markdown(results: dict, args: Args, wall_s: float, commit: str) -> str:
         for src in ("map", "self-training"):
             q = [c["quality"][src] for c in cs if src in c.get("quality", {})]
             for k in ("labels_per_image", "precision", "recall", "class_accuracy"):
-                cells.append(f"{np.nanmean([x[k] for x in q]):.2f}" if q else "—")
+                v = [x[k] for x in q if not math.isnan(x[k])]
+                cells.append(f"{np.mean(v):.2f}" if v else "—")
         lines.append(f"| {POLICIES[p][0]} | " + " | ".join(cells) + " |")
     if s.score_ablation:
         lines += [
