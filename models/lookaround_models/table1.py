@@ -165,6 +165,23 @@ SCALES = {
         val_homes=0,
         score_ablation=True,
     ),
+    # Several homes per collection, so that a fine-tune sees more than one home's handful of objects (at
+    # `small` the ground-truth column does not beat the off-the-shelf detector): ~5 hours on this machine,
+    # resumable over sessions (84 cells of ~5 min of a core, 21 collections of ~6 min).
+    "medium": Scale(
+        policies=MAIN_POLICIES,
+        seeds=3,
+        homes=3,
+        steps=200,
+        frames=200,
+        epochs=4.0,
+        batch_size=16,
+        test_homes=10,
+        test_stride=6,
+        val_homes=0,
+        score_ablation=True,
+        loss_policies=("lookaround-entropy",),
+    ),
     # The paper's protocol on a bigger machine: 5 homes x 300 steps per collection (frontier: ~700 keyframes),
     # 600 kept; the paper kept 7,500 frames per policy.
     "full": Scale(
@@ -189,7 +206,7 @@ class Args:
     """Arguments of one Table-1 run (every field is a ``--flag``)."""
 
     scale: str = "small"
-    """ci, small or full (see SCALES in this module: homes, steps, frames, epochs per cell)."""
+    """ci, small, medium or full (see SCALES in this module: homes, steps, frames, epochs per cell)."""
     weights: str = "models/detector/offtheshelf.pt"
     """The off-the-shelf detector: in the loop while collecting, and where every fine-tune starts."""
     out_dir: str = "out/table1"
