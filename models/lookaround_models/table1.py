@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import subprocess
 import time
 from dataclasses import asdict, dataclass, field
@@ -107,23 +108,23 @@ PAPER_LOSSES = {"ours-no-im": 44.19, "ours-a0": 41.09, "ours-a0.1": 44.55, "ours
 class Scale:
     """How big a grid is: everything that sets its cost."""
 
-    policies: tuple[str, ...]
-    seeds: int
     homes: int
     """Training homes explored per collection."""
     steps: int
     """Simulator steps per home (the paper: 300)."""
     frames: int
     """Keyframes per collection every method trains on (fewer if a policy collects fewer: reported)."""
-    epochs: float
-    batch_size: int
-    test_homes: int
-    test_stride: int
-    val_homes: int
+    policies: tuple[str, ...] = MAIN_POLICIES
+    seeds: int = 3
+    epochs: float = 4.0
+    batch_size: int = 16
+    test_homes: int = 10
+    test_stride: int = 6
+    val_homes: int = 0
     """0 = no validation column (choices are not made here; it is for the record)."""
     test_steps: int = 300
     """Simulator steps per test home."""
-    score_ablation: bool = False
+    score_ablation: bool = True
     """The other three Look Around scores, with Disagreement Reconciliation."""
     loss_policies: tuple[str, ...] = ()
     """Policies whose frames also get the loss ablation (Table 2)."""
@@ -135,69 +136,31 @@ class Scale:
 SCALES = {
     # A handful of frames: the table's shape, every stage run once (the CI tier).
     "ci": Scale(
-        policies=("random", "lookaround-entropy"),
-        seeds=1,
         homes=1,
         steps=10,
         frames=3,
+        policies=("random", "lookaround-entropy"),
+        seeds=1,
         epochs=1.0,
         batch_size=3,
         test_homes=1,
         test_stride=5,
-        val_homes=0,
         test_steps=20,
-        rate_hz=4.0,
+        score_ablation=False,
         loss_policies=("lookaround-entropy",),
+        rate_hz=4.0,
     ),
     # This two-core machine: 7 policies x 4 methods x 3 seeds = 84 cells (fine-tunes of 64 frames, ~2 min of a
     # core each) and 21 collections (~2 min each) in about two hours; then the score ablation's 9 more of each
     # (~25 min). The loss ablation is the full scale's (perception.md has it at 704 frames on frontier's).
-    "small": Scale(
-        policies=MAIN_POLICIES,
-        seeds=3,
-        homes=1,
-        steps=200,
-        frames=64,
-        epochs=4.0,
-        batch_size=16,
-        test_homes=10,
-        test_stride=6,
-        val_homes=0,
-        score_ablation=True,
-    ),
+    "small": Scale(homes=1, steps=200, frames=64),
     # Several homes per collection, so that a fine-tune sees more than one home's handful of objects (at
     # `small` the ground-truth column does not beat the off-the-shelf detector): ~5 hours on this machine,
     # resumable over sessions (84 cells of ~5 min of a core, 21 collections of ~6 min).
-    "medium": Scale(
-        policies=MAIN_POLICIES,
-        seeds=3,
-        homes=3,
-        steps=200,
-        frames=200,
-        epochs=4.0,
-        batch_size=16,
-        test_homes=10,
-        test_stride=6,
-        val_homes=0,
-        score_ablation=True,
-        loss_policies=("lookaround-entropy",),
-    ),
+    "medium": Scale(homes=3, steps=200, frames=200, loss_policies=("lookaround-entropy",)),
     # The paper's protocol on a bigger machine: 5 homes x 300 steps per collection (frontier: ~700 keyframes),
     # 600 kept; the paper kept 7,500 frames per policy.
-    "full": Scale(
-        policies=MAIN_POLICIES,
-        seeds=3,
-        homes=5,
-        steps=300,
-        frames=600,
-        epochs=4.0,
-        batch_size=16,
-        test_homes=10,
-        test_stride=6,
-        val_homes=6,
-        score_ablation=True,
-        loss_policies=MAIN_POLICIES,
-    ),
+    "full": Scale(homes=5, steps=300, frames=600, val_homes=6, loss_policies=MAIN_POLICIES),
 }
 
 
@@ -246,18 +209,18 @@ def grid(args: Args) -> dict:
     )
     if unknown := phases - {"datasets", "collect", "label", "finetune"}:
         raise SystemExit(f"--only {sorted(unknown)}: expected datasets, collect, label, finetune or report")
-    policies = list(s.policies) + [p for p in SCORE_POLICIES if s.score_ablation and p not in s.policies]
+    score_only = [p for p in SCORE_POLICIES if s.score_ablation and p not in s.policies]
+    policies = list(s.policies) + score_only
     model_digest = {p: digest(POLICY_DIR / POLICIES[p][2]) if POLICIES[p][2] else "" for p in policies}
     wdigest = digest(weights)
     # The binary is not in the keys (every rebuild would void the cache): a changed daemon, simulator or
     # reconcile wants a new --out-dir. The appearance domain's config is.
     appearance = digest(MODELS_DIR / "detector_b.toml")
-    runner = Runner(args.jobs, args.ray_address)
+    runner = Runner(args.jobs, args.ray_address, "table1")
     results: dict = {"scale": asdict(s), "cells": {}, "collections": {}, "stages_run": 0, "stages_cached": 0}
     results["errors"] = runner.errors
-    extra = [p for p in policies if p not in s.policies]
     results["cells_planned"] = s.seeds * (
-        len(s.policies) * len(METHODS) + len(extra) + len(s.loss_policies) * len(LOSS_VARIANTS)
+        len(s.policies) * len(METHODS) + len(score_only) + len(s.loss_policies) * len(LOSS_VARIANTS)
     )
     try:
         # Datasets: the test homes (and the validation homes, at a scale that has them).
@@ -310,7 +273,7 @@ def grid(args: Args) -> dict:
             built = runner.map([*ds_tasks, *first.values()], "datasets and seed 0: collect")[: len(ds_tasks)]
         else:
             built = runner.map(ds_tasks, "datasets")
-        if runner.errors and any("_error" in r for r in built):
+        if any("_error" in r for r in built):
             raise SystemExit(f"table1: the evaluation datasets failed: {'; '.join(runner.errors)}")
         datasets = {sp: r["root"] for sp, r in zip(splits, built, strict=True)}
         ds_digest = {sp: digest(Path(r) / "annotations.json") for sp, r in datasets.items()}
@@ -318,11 +281,11 @@ def grid(args: Args) -> dict:
         off = Task("evaluate", {**evaluate, "weights": wdigest, "_weights": str(weights)}, root)
         # The main table seed after seed (collect, label, fine-tune, evaluate), then the ablations seed after
         # seed: a grid cut short has whole seeds of the main table first.
-        ablated = [p for p in policies if p not in s.policies] + [p for p in s.loss_policies]
+        ablated = list(dict.fromkeys(score_only + list(s.loss_policies)))
         passes = [("main", seed) for seed in range(s.seeds)]
         passes += [("ablations", seed) for seed in range(s.seeds) if ablated]
         for what, seed in passes:
-            which = list(s.policies) if what == "main" else list(dict.fromkeys(ablated))
+            which = list(s.policies) if what == "main" else ablated
             collect = first if (what, seed) == ("main", 0) else collections(seed, which)
             if "collect" in phases and (what, seed) != ("main", 0):
                 runner.map(list(collect.values()), f"{what}, seed {seed}: collect")
@@ -367,8 +330,7 @@ def grid(args: Args) -> dict:
             for name, t in zip(names, tasks, strict=True):
                 if (r := t.result()) is not None:
                     results["cells"][name] = {k: v for k, v in r.items() if k != "wall_s"}
-            # What the labels were worth: the map's and self-training's against the truth of the same frames.
-            for name, t in zip(names, tasks, strict=True):
+                # What the labels were worth: the map's and self-training's against the truth of the frames.
                 policy, method, _ = name.split("/")
                 if what == "main" and method == "self-training":
                     results["collections"][f"{policy}/{seed}"]["quality"] = labels_worth(t, label[policy])
@@ -409,11 +371,19 @@ def labels_worth(cell: Task, label: Task) -> dict:
     return out
 
 
+def by_method(first: str) -> list[str]:
+    """The header lines of a table whose columns after ``first`` are the methods."""
+    return [
+        f"| {first} | " + " | ".join(METHOD_NAMES[m] for m in METHODS) + " |",
+        "|---|" + "---:|" * len(METHODS),
+    ]
+
+
 def markdown(results: dict, args: Args, wall_s: float, commit: str) -> str:
     s = SCALES[args.scale]
     off = results["cells"].get("off-the-shelf", {})
     off_test = 100 * off["test"]["box_ap50"] if "test" in off else float("nan")
-    main = [p for p in s.policies]
+    main = list(s.policies)
     lines = [
         "# Table 1: exploration policy x perception method (box mAP@50 on the domain-B test homes)",
         "",
@@ -457,8 +427,7 @@ def markdown(results: dict, args: Args, wall_s: float, commit: str) -> str:
         "Look Around + Disagreement Reconciliation minus each other cell (box mAP@50 points; mean over "
         "seeds, paired by seed, 95 % t-interval):",
         "",
-        "| policy | " + " | ".join(METHOD_NAMES[m] for m in METHODS) + " |",
-        "|---|" + "---:|" * len(METHODS),
+        *by_method("policy"),
     ]
     for p in main:
         cells = [
@@ -476,8 +445,7 @@ def markdown(results: dict, args: Args, wall_s: float, commit: str) -> str:
         "",
         "Mask mAP@50, same cells:",
         "",
-        "| policy | " + " | ".join(METHOD_NAMES[m] for m in METHODS) + " |",
-        "|---|" + "---:|" * len(METHODS),
+        *by_method("policy"),
     ]
     for p in main:
         lines.append(
@@ -624,8 +592,8 @@ def table1(args: Args) -> dict:
     if args.report and args.only in ("", "report"):  # a run of some phases does not overwrite the table
         report = Path(args.report)
         report.parent.mkdir(parents=True, exist_ok=True)
-        report.write_text(text)
-        figure(results, args, report.with_suffix(".png"))
+        shutil.copyfile(out / "table1.md", report)
+        shutil.copyfile(out / "table1.png", report.with_suffix(".png"))
     print(text)
     return results
 

@@ -107,7 +107,7 @@ def compare(args: Args) -> Path:
     collect = {"sessions": digest(sessions / "sessions.json")}
     label = Task("label", {"collect": collect, "frames": args.frames, "_collect_dir": str(sessions)}, root)
     off = Task("evaluate", {**evaluate, "weights": wdigest, "_weights": str(weights)}, root)
-    runner = Runner(args.jobs, "")
+    runner = Runner(args.jobs, "", "compare")
     try:
         runner.map([label, off], "label and the off-the-shelf detector")
         if label.result() is None or off.result() is None:

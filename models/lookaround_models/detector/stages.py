@@ -126,14 +126,18 @@ def execute_or_error(task: Task) -> dict:
 
 
 def _lost(task: Task, e: BaseException) -> dict:
-    return {"_error": f"the worker running it was lost ({type(e).__name__}: {e})", "_cached": False}
+    return {
+        "_error": f"the worker running it was lost ({type(e).__name__}: {e})",
+        "_cached": False,
+        "_lost": True,
+    }
 
 
 class Runner:
     """Runs phases of independent tasks on a local process pool or on Ray."""
 
-    def __init__(self, jobs: int, ray_address: str):
-        self.jobs, self.ray = max(1, jobs), None
+    def __init__(self, jobs: int, ray_address: str, name: str):
+        self.jobs, self.ray, self.name = max(1, jobs), None, name
         if ray_address:
             import ray
 
@@ -153,7 +157,7 @@ class Runner:
 
     def map(self, tasks: list[Task], what: str) -> list[dict]:
         todo = [t for t in tasks if t.result() is None]
-        print(f"table1: {what}: {len(tasks)} stages, {len(tasks) - len(todo)} cached", flush=True)
+        print(f"{self.name}: {what}: {len(tasks)} stages, {len(tasks) - len(todo)} cached", flush=True)
         t0 = time.monotonic()
         if self.ray is not None:
             results = []
@@ -176,18 +180,18 @@ class Runner:
                     results.append(f.result())
                 except BrokenProcessPool as e:  # a worker died (OOM kill): its tasks fail, a new pool follows
                     results.append(_lost(t, e))
-            if any("_error" in r and "worker running it was lost" in r["_error"] for r in results):
+            if any("_lost" in r for r in results):
                 self.pool.shutdown(wait=False, cancel_futures=True)
                 self.pool = None
         for t, r in zip(tasks, results, strict=True):
             if "_error" in r:
                 self.errors.append(f"{t.stage} {t.key}: {r['_error']}")
-                print(f"table1: {what}: FAILED {r['_error']}", flush=True)
+                print(f"{self.name}: {what}: FAILED {r['_error']}", flush=True)
         ran = sum(1 for r in results if not r["_cached"] and "_error" not in r)
         self.ran += ran
         self.cached += len(results) - ran
         if ran:
-            print(f"table1: {what}: {ran} run in {time.monotonic() - t0:.0f} s", flush=True)
+            print(f"{self.name}: {what}: {ran} run in {time.monotonic() - t0:.0f} s", flush=True)
         return results
 
     def close(self) -> None:
@@ -311,18 +315,15 @@ def run_label(p: dict, out: Path) -> dict:
     kept = [images[i] for i in spread(len(images), p["frames"])]
     ids = {im["id"] for im in kept}
     pseudo = {**coco, "images": kept, "annotations": [a for a in coco["annotations"] if a["image_id"] in ids]}
-    for name, doc in (("pseudo", pseudo), ("truth", truth_labels(pseudo, collect))):
+    truth = truth_labels(pseudo, collect)
+    for name, doc in (("pseudo", pseudo), ("truth", truth)):
         _link_images(out / name, reconciled / "images")
         (out / name / "annotations.json").write_text(json.dumps(doc))
     return {
         "keyframes": len(images),
         "frames": len(kept),
         "pseudo_labels": len(pseudo["annotations"]),
-        "truth_labels": sum(
-            1
-            for a in json.loads((out / "truth" / "annotations.json").read_text())["annotations"]
-            if not a["iscrowd"]
-        ),
+        "truth_labels": sum(1 for a in truth["annotations"] if not a["iscrowd"]),
     }
 
 
@@ -331,15 +332,13 @@ def run_finetune(p: dict, out: Path) -> dict:
     from lookaround_models.detector.finetune import finetune
 
     method = p["method"]
-    base, flags = (
-        ("seal", {})
-        if method == "ground-truth"
-        else ("ours", LOSS_VARIANTS[method])
-        if method in LOSS_VARIANTS
-        else (method, {})
-    )
+    if method == "ground-truth":  # the simulator's labels, SEAL's losses: the upper bound
+        base, flags = "seal", p["flags"]
+    elif method in LOSS_VARIANTS:
+        base, flags = "ours", {**p["flags"], **LOSS_VARIANTS[method]}
+    else:
+        base, flags = method, p["flags"]
     labels = Path(p["_label_dir"]) / ("truth" if method == "ground-truth" else "pseudo")
-    flags = {**p["flags"], **flags}
     args = FinetuneArgs(
         weights=p["_weights"],
         labels=str(labels),
