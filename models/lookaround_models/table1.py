@@ -54,6 +54,7 @@ from lookaround_models.detector.stages import (
     Runner,
     Task,
     digest,
+    finetune_params,
     label_quality,
     mean_sd,
     paired,
@@ -312,17 +313,9 @@ def grid(args: Args) -> dict:
                     methods = ["ours"] if policy not in s.policies else []
                     methods += list(LOSS_VARIANTS) if policy in s.loss_policies else []
                 for method in methods:
-                    ft = {
-                        "label": lt.key,
-                        "method": method,
-                        "seed": seed,
-                        "epochs": s.epochs,
-                        "batch_size": s.batch_size,
-                        "_weights": str(weights),
-                        "weights_digest": wdigest,
-                        "flags": s.finetune_flags,
-                        "_label_dir": str(lt.dir),
-                    }
+                    ft = finetune_params(
+                        lt, method, seed, s.epochs, s.batch_size, (weights, wdigest), s.finetune_flags
+                    )
                     tasks.append(Task("cell", {"finetune": ft, "evaluate": evaluate, "_root": root}, root))
                     names.append(f"{policy}/{method}/{seed}")
             if "finetune" in phases:

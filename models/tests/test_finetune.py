@@ -123,6 +123,23 @@ def test_ours_trains_heads_with_both_extra_losses_and_keeps_the_backbone(setup):
     assert not torch.equal(b["rpn.head.cls_logits.weight"], t["rpn.head.cls_logits.weight"])
 
 
+def test_the_triplet_on_label_boxes_and_the_distillation_over_sampled_rois_train(setup):
+    root, labels, weights = setup
+    out = root / "labels-variant"
+    a = args_for(root, labels, weights, "ours", triplet_on="labels", distil_over="sampled")
+    a.out_dir, a.epochs = str(out), 1
+    assert finetune.finetune(a) is not None
+    rows = list(csv.DictReader(open(out / "progress.csv")))
+    # One row per label per frame: 4 frames x 2 objects, each object seen in the batch's other frames.
+    assert len(rows) == 2 and all(float(r["loss_im"]) > 0 for r in rows)
+    # Averaged over every sampled RoI, not over the few foreground ones: smaller than L_cls's own scale.
+    assert all(0 < float(r["loss_distil"]) < float(r["loss_classifier"]) for r in rows)
+    for flag, value in (("triplet_on", "boxes"), ("distil_over", "all")):
+        bad = args_for(root, labels, weights, "ours", **{flag: value})
+        with pytest.raises(SystemExit, match=f"--{flag.replace('_', '-')} '{value}': expected one of"):
+            finetune.finetune(bad)
+
+
 def test_seal_has_no_extra_losses_and_self_training_labels_itself(setup):
     root, labels, weights = setup
     assert finetune.finetune(args_for(root, labels, weights, "seal")) is not None

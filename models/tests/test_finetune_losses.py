@@ -4,6 +4,7 @@ import math
 
 import pytest
 import torch
+from lookaround_models.detector.finetune import Args, distillation
 from lookaround_models.detector.losses import aggregated_softmax, batch_hard_triplet, soft_cross_entropy
 from lookaround_models.detector.model import from_map_order, to_map_order
 
@@ -21,8 +22,9 @@ def test_soft_cross_entropy_applies_one_softmax():
     target = torch.tensor([[0.9, 0.1]])
     expected = -(0.9 * math.log(0.75) + 0.1 * math.log(0.25))  # 0.3975
     assert soft_cross_entropy(logits, target).item() == pytest.approx(expected, rel=1e-6)
-    # The authors' code also softmaxes the target ([0.69, 0.31]): 0.6283, not the paper's loss.
-    assert soft_cross_entropy(logits, torch.softmax(target, -1)).item() == pytest.approx(0.6283, abs=1e-4)
+    # The authors' code softmaxes the class head's output before the cross-entropy's own log-softmax
+    # (prediction [0.62, 0.38]): 0.5240, not the paper's loss.
+    assert soft_cross_entropy(torch.softmax(logits, -1), target).item() == pytest.approx(0.5240, abs=1e-4)
     assert soft_cross_entropy(torch.zeros(0, 2), torch.zeros(0, 2)).item() == 0.0
     with pytest.raises(ValueError, match="differ"):
         soft_cross_entropy(torch.zeros(1, 2), torch.zeros(1, 3))
@@ -60,3 +62,21 @@ def test_score_order_conversions_invert_each_other():
     v = torch.arange(7.0)
     assert torch.equal(to_map_order(from_map_order(v)), v)
     assert from_map_order(v)[0] == 6.0  # the map's background (last) is torchvision's 0
+
+
+def test_distillation_with_or_without_background_mass_over_foreground_or_sampled_rois():
+    logits = torch.tensor([[math.log(2.0), 0.0, 0.0], [0.0, 0.0, 0.0]])  # softmax row 0: [0.5, 0.25, 0.25]
+    soft = torch.tensor([[0.5, 0.5, 0.0], [1.0, 0.0, 0.0]])  # torchvision's order: background first
+    row0 = -(0.5 * math.log(0.5) + 0.5 * math.log(0.25))  # 1.0397
+    row1 = math.log(3.0)
+    paper = Args(method="ours")
+    assert distillation(logits, soft, 8, paper).item() == pytest.approx((row0 + row1) / 2, rel=1e-6)
+    # Averaged as L_cls is: the two foreground rows' sum over the 8 RoIs sampled.
+    sampled = Args(method="ours", distil_over="sampled")
+    assert distillation(logits, soft, 8, sampled).item() == pytest.approx((row0 + row1) / 8, rel=1e-6)
+    # Without background mass: row 0's target is one-hot on class 1 (-log 0.25); row 1 (all background) drops.
+    no_bg = Args(method="ours", distil_background=False)
+    assert distillation(logits, soft, 8, no_bg).item() == pytest.approx(math.log(4.0), rel=1e-6)
+    both = Args(method="ours", distil_over="sampled", distil_background=False)
+    assert distillation(logits, soft, 8, both).item() == pytest.approx(math.log(4.0) / 8, rel=1e-6)
+    assert distillation(logits[:0], soft[:0], 8, both).item() == 0.0

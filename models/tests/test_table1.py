@@ -16,7 +16,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from lookaround_models.detector.stages import LOSS_VARIANTS, METHODS, Task, spread
+import pytest
+from lookaround_models.detector import stages
+from lookaround_models.detector.stages import LOSS_VARIANTS, METHODS, Task, finetune_params, spread
 from lookaround_models.table1 import SCALES
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -29,6 +31,33 @@ def _run(out: Path, lookaround_bin: Path, *flags: str) -> dict:
     done = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     return json.loads((out / "results.json").read_text())
+
+
+def test_a_fine_tunes_key_changes_with_exactly_the_arguments_its_method_reads(monkeypatch):
+    label = Task("label", {"frames": 3}, "/nowhere")
+
+    def key(method, flags):
+        return stage_key(finetune_params(label, method, 0, 4.0, 16, (Path("w.pt"), "d"), flags))
+
+    def stage_key(p):
+        return Task("finetune", p, "/nowhere").key
+
+    # A flag at the reference value is the same run as no flag.
+    assert key("ours", {"distil_over": "foreground"}) == key("ours", {})
+    # A DR-only flag moves DR's cells and its loss variants, not the other methods'.
+    for method in ("ours", "ours-no-im"):
+        assert key(method, {"distil_over": "sampled"}) != key(method, {})
+    for method in ("seal", "self-training", "ground-truth"):
+        assert key(method, {"distil_over": "sampled", "triplet_on": "labels"}) == key(method, {})
+    assert key("self-training", {"self_training_threshold": 0.7}) != key("self-training", {})
+    assert key("seal", {"self_training_threshold": 0.7}) == key("seal", {})
+    assert key("seal", {"lr": 1e-4}) != key("seal", {})
+    # A changed default is a changed run: the key follows what runs, not what is written in the flags.
+    ref = stages.FINETUNE_REFERENCE
+    monkeypatch.setattr(stages, "FINETUNE_REFERENCE", {**ref, "alpha": 0.5})
+    assert key("ours", {}) != key("ours", {"alpha": 0.5})
+    with pytest.raises(SystemExit, match="fine-tune flags .'threads'.: expected some of"):
+        key("ours", {"threads": 2})
 
 
 def test_spread_keeps_the_ends_and_the_count():

@@ -24,7 +24,16 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from lookaround_models.cli import dataclass_parser
-from lookaround_models.detector.stages import LOSS_VARIANTS, METHODS, Runner, Task, digest, mean_sd, paired
+from lookaround_models.detector.stages import (
+    LOSS_VARIANTS,
+    METHODS,
+    Runner,
+    Task,
+    digest,
+    finetune_params,
+    mean_sd,
+    paired,
+)
 
 ALL_METHODS = (*METHODS, *LOSS_VARIANTS)
 
@@ -115,9 +124,9 @@ def compare(args: Args) -> Path:
         cells = {}
         for seed in [int(s) for s in args.seeds.split(",")]:
             for method in methods:
-                ft = {"label": label.key, "method": method, "seed": seed, "epochs": args.epochs,
-                      "batch_size": args.batch_size, "_weights": str(weights), "weights_digest": wdigest,
-                      "flags": flags, "_label_dir": str(label.dir)}  # fmt: skip
+                ft = finetune_params(
+                    label, method, seed, args.epochs, args.batch_size, (weights, wdigest), flags
+                )
                 cells[method, seed] = Task(
                     "cell", {"finetune": ft, "evaluate": evaluate, "_root": root}, root
                 )

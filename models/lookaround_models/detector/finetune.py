@@ -57,6 +57,8 @@ from lookaround_models.detector.losses import batch_hard_triplet, soft_cross_ent
 from lookaround_models.detector.model import detect, from_map_order, load_weights, save_weights
 
 METHODS = ("ours", "seal", "self-training")
+DISTIL_OVER = ("foreground", "sampled")
+TRIPLET_ON = ("rois", "labels")
 LOSS_TERMS = (
     "loss_objectness",
     "loss_rpn_box_reg",
@@ -90,6 +92,9 @@ class Args:
     """Output width of the triplet's linear projector."""
     normalize_triplet: bool = True
     """L2-normalise the projector's output before distances."""
+    triplet_on: str = "rois"
+    """The triplet's rows: ``rois`` (every foreground RoI the head samples, each with its label's object id)
+    or ``labels`` (the box-head feature of each pseudo-label's own box: one row per object per frame)."""
     self_training_threshold: float = 0.5
     """Self-training keeps its own detections with at least this score as labels."""
     epochs: float = 4.0
@@ -112,6 +117,11 @@ class Args:
     checkpoint_every_s: float = 300.0
     max_wall_s: float = 0.0
     """Stop cleanly after this much wall time in this process (0 = no limit); no finetuned.pt then."""
+    distil_over: str = "foreground"
+    """What L_distil is averaged over: ``foreground`` (the RoIs matched to a label, the paper's reading) or
+    ``sampled`` (every RoI the head samples, as L_cls is: a foreground RoI then weighs as much in both)."""
+    distil_background: bool = True
+    """Keep λ̄_u's background mass in the distillation target (false: renormalised over the classes)."""
     shuffle_labels: bool = False
     """A control, not a method: every label's class becomes another one (seeded), λ̄ one-hot on it; the
     candidate the nightly job's gate must refuse."""
@@ -225,12 +235,35 @@ def detection_losses(model, projector: nn.Module | None, images, targets, args: 
         "loss_mask": loss_mask,
     }
     if projector is not None:
-        z = projector(box_features[flat])
+        if args.triplet_on == "labels":
+            label_boxes = [t["boxes"] for t in targets_t]
+            rows = heads.box_head(heads.box_roi_pool(features, label_boxes, sizes))
+            keys = torch.cat([t["object_keys"] for t in targets_t])
+            frames = torch.cat([torch.full((len(b),), j) for j, b in enumerate(label_boxes)])
+        else:
+            rows = box_features[flat]
+        z = projector(rows)
         if args.normalize_triplet:
             z = F.normalize(z, dim=-1)
         losses["loss_im"], _ = batch_hard_triplet(z, keys, frames, args.margin)
-    losses["loss_distil"] = soft_cross_entropy(class_logits[flat], soft)
+    losses["loss_distil"] = distillation(class_logits[flat], soft, len(class_logits), args)
     return losses
+
+
+def distillation(logits: torch.Tensor, soft: torch.Tensor, sampled: int, args: Args) -> torch.Tensor:
+    """``L_distil`` of the foreground RoIs' ``logits`` to their λ̄ ``soft`` (torchvision's order: background
+    first), as ``args`` reads it: with or without λ̄'s background mass, averaged over the foreground RoIs or
+    over all ``sampled`` RoIs of the batch."""
+    if not args.distil_background:
+        soft = soft.clone()
+        soft[:, 0] = 0.0
+        mass = soft.sum(-1, keepdim=True)
+        keep = mass[:, 0] > 0
+        logits, soft = logits[keep], soft[keep] / mass[keep]
+    loss = soft_cross_entropy(logits, soft)
+    if args.distil_over == "sampled":
+        loss = loss * len(logits) / max(sampled, 1)
+    return loss
 
 
 def weighted_total(losses: dict, args: Args) -> torch.Tensor:
@@ -287,6 +320,10 @@ def finetune(args: Args) -> Path | None:
     """Runs the fine-tune; returns ``finetuned.pt``, or None when it stopped early (budget, signal)."""
     if args.method not in METHODS:
         raise SystemExit(f"--method {args.method!r}: expected one of {', '.join(METHODS)}")
+    if args.triplet_on not in TRIPLET_ON:
+        raise SystemExit(f"--triplet-on {args.triplet_on!r}: expected one of {', '.join(TRIPLET_ON)}")
+    if args.distil_over not in DISTIL_OVER:
+        raise SystemExit(f"--distil-over {args.distil_over!r}: expected one of {', '.join(DISTIL_OVER)}")
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(args.threads)

@@ -5,7 +5,9 @@
   tests hold the map's value to, and what self-training labels carry.
 - :func:`soft_cross_entropy`, ``L_distil``: the cross-entropy of the class head's logits to λ̄_u. **One**
   softmax, the log-softmax of the logits; the target is already a probability vector (the authors' code
-  applies a second softmax to it, which flattens it towards uniform; the paper's text does not).
+  softmaxes the class head's output before the cross-entropy's own log-softmax, a second softmax that
+  flattens the prediction towards uniform; the paper's text has one). How it is weighed against L_cls
+  (over which RoIs it is averaged, with or without λ̄'s background mass) is ``finetune.distillation``'s.
 - :func:`batch_hard_triplet`, ``L_im``: the triplet loss ``max(d_AP - d_AN + margin, 0)`` with batch-hard
   mining: for each anchor, the farthest view of the same object in *another* frame and the nearest
   feature of a different object, anywhere in the batch.

@@ -51,6 +51,90 @@ LOSS_VARIANTS = {
     "ours-a1": {"alpha": 1.0},
 }
 
+#: ``lookaround-finetune``'s defaults when the cache's keys were fixed (2026-12-21). A fine-tune's key holds
+#: the arguments of its run that differ from these, among those its method reads (``finetune_params``), and
+#: the run starts from these, not from today's defaults: so a changed default changes exactly the keys of
+#: the cells it changes, and a flag added at its old behaviour changes none.
+FINETUNE_REFERENCE = {
+    "alpha": 0.7,
+    "triplet_weight": 1.0,
+    "margin": 0.3,
+    "projector_dim": 128,
+    "normalize_triplet": True,
+    "triplet_on": "rois",
+    "distil_over": "foreground",
+    "distil_background": True,
+    "self_training_threshold": 0.5,
+    "lr": 1e-3,
+    "momentum": 0.9,
+    "weight_decay": 1e-5,
+    "grad_clip": 10.0,
+    "train_backbone": True,
+    "flip": True,
+    "shuffle_labels": False,
+}
+#: The reference's fields only ``--method ours`` reads.
+OURS_ONLY = (
+    "alpha",
+    "triplet_weight",
+    "margin",
+    "projector_dim",
+    "normalize_triplet",
+    "triplet_on",
+    "distil_over",
+    "distil_background",
+)
+
+
+def _base_method(method: str) -> tuple[str, dict]:
+    """The ``lookaround-finetune`` method a grid method runs and the flags it adds."""
+    if method == "ground-truth":  # the simulator's labels, SEAL's losses: the upper bound
+        return "seal", {}
+    if method in LOSS_VARIANTS:
+        return "ours", LOSS_VARIANTS[method]
+    return method, {}
+
+
+def finetune_params(
+    label: Task,
+    method: str,
+    seed: int,
+    epochs: float,
+    batch_size: int,
+    weights: tuple[Path, str],
+    flags: dict,
+) -> dict:
+    """A fine-tune stage's parameters: ``method`` on ``label``'s labels from ``weights`` (path, digest), with
+    ``flags`` (``lookaround-finetune`` fields) over today's defaults; in the key, the run's differences from
+    ``FINETUNE_REFERENCE`` among the fields the method reads."""
+    from lookaround_models.detector.finetune import Args as FinetuneArgs
+
+    base, _ = _base_method(method)
+    defaults = {k: getattr(FinetuneArgs(), k) for k in FINETUNE_REFERENCE}
+    if unknown := set(flags) - set(FINETUNE_REFERENCE):
+        raise SystemExit(
+            f"fine-tune flags {sorted(unknown)}: expected some of {', '.join(FINETUNE_REFERENCE)}"
+        )
+    run = {**defaults, **flags}
+    reads = [
+        k
+        for k in FINETUNE_REFERENCE
+        if (base == "ours" or k not in OURS_ONLY)
+        and (base == "self-training" or k != "self_training_threshold")
+    ]
+    return {
+        "label": label.key,
+        "method": method,
+        "seed": seed,
+        "epochs": epochs,
+        "batch_size": batch_size,
+        "_weights": str(weights[0]),
+        "weights_digest": weights[1],
+        "flags": {k: run[k] for k in reads if run[k] != FINETUNE_REFERENCE[k]},
+        "_label_dir": str(label.dir),
+    }
+
+
 # ---------------------------------------------------------------------------------------------------------
 # The cache
 
@@ -332,12 +416,8 @@ def run_finetune(p: dict, out: Path) -> dict:
     from lookaround_models.detector.finetune import finetune
 
     method = p["method"]
-    if method == "ground-truth":  # the simulator's labels, SEAL's losses: the upper bound
-        base, flags = "seal", p["flags"]
-    elif method in LOSS_VARIANTS:
-        base, flags = "ours", {**p["flags"], **LOSS_VARIANTS[method]}
-    else:
-        base, flags = method, p["flags"]
+    base, variant = _base_method(method)
+    flags = {**FINETUNE_REFERENCE, **p["flags"], **variant}
     labels = Path(p["_label_dir"]) / ("truth" if method == "ground-truth" else "pseudo")
     args = FinetuneArgs(
         weights=p["_weights"],
