@@ -69,13 +69,13 @@ def test_distillation_with_or_without_background_mass_over_foreground_or_sampled
     soft = torch.tensor([[0.5, 0.5, 0.0], [1.0, 0.0, 0.0]])  # torchvision's order: background first
     row0 = -(0.5 * math.log(0.5) + 0.5 * math.log(0.25))  # 1.0397
     row1 = math.log(3.0)
-    paper = Args(method="ours")
+    paper = Args(method="ours", distil_over="foreground")
     assert distillation(logits, soft, 8, paper).item() == pytest.approx((row0 + row1) / 2, rel=1e-6)
     # Averaged as L_cls is: the two foreground rows' sum over the 8 RoIs sampled.
     sampled = Args(method="ours", distil_over="sampled")
     assert distillation(logits, soft, 8, sampled).item() == pytest.approx((row0 + row1) / 8, rel=1e-6)
     # Without background mass: row 0's target is one-hot on class 1 (-log 0.25); row 1 (all background) drops.
-    no_bg = Args(method="ours", distil_background=False)
+    no_bg = Args(method="ours", distil_over="foreground", distil_background=False)
     assert distillation(logits, soft, 8, no_bg).item() == pytest.approx(math.log(4.0), rel=1e-6)
     both = Args(method="ours", distil_over="sampled", distil_background=False)
     assert distillation(logits, soft, 8, both).item() == pytest.approx(math.log(4.0) / 8, rel=1e-6)

@@ -10,6 +10,7 @@ the truth labels of exactly those keyframes), not the numbers (one fine-tune ste
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -17,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from lookaround_models.detector import stages
+from lookaround_models.detector import finetune, stages
 from lookaround_models.detector.stages import LOSS_VARIANTS, METHODS, Task, finetune_params, spread
 from lookaround_models.table1 import SCALES
 
@@ -42,13 +43,15 @@ def test_a_fine_tunes_key_changes_with_exactly_the_arguments_its_method_reads(mo
     def stage_key(p):
         return Task("finetune", p, "/nowhere").key
 
-    # A flag at the reference value is the same run as no flag.
-    assert key("ours", {"distil_over": "foreground"}) == key("ours", {})
+    # A flag at today's default is the same run as no flag.
+    assert key("ours", {"distil_over": finetune.Args().distil_over}) == key("ours", {})
     # A DR-only flag moves DR's cells and its loss variants, not the other methods'.
     for method in ("ours", "ours-no-im"):
-        assert key(method, {"distil_over": "sampled"}) != key(method, {})
+        assert key(method, {"alpha": 0.5}) != key(method, {})
     for method in ("seal", "self-training", "ground-truth"):
-        assert key(method, {"distil_over": "sampled", "triplet_on": "labels"}) == key(method, {})
+        assert key(method, {"alpha": 0.5, "triplet_on": "rois", "distil_over": "foreground"}) == key(
+            method, {}
+        )
     assert key("self-training", {"self_training_threshold": 0.7}) != key("self-training", {})
     assert key("seal", {"self_training_threshold": 0.7}) == key("seal", {})
     assert key("seal", {"lr": 1e-4}) != key("seal", {})
@@ -56,7 +59,7 @@ def test_a_fine_tunes_key_changes_with_exactly_the_arguments_its_method_reads(mo
     ref = stages.FINETUNE_REFERENCE
     monkeypatch.setattr(stages, "FINETUNE_REFERENCE", {**ref, "alpha": 0.5})
     assert key("ours", {}) != key("ours", {"alpha": 0.5})
-    with pytest.raises(SystemExit, match="fine-tune flags .'threads'.: expected some of"):
+    with pytest.raises(SystemExit, match=re.escape("fine-tune flags ['threads']: expected some of")):
         key("ours", {"threads": 2})
 
 

@@ -16,10 +16,19 @@ The methods, Table 1's perception column, share everything but their labels and 
 
 ``L_head`` and ``L_rpn`` are torchvision's Mask R-CNN losses; ``L_im`` and ``L_distil`` are in ``losses.py``.
 Each batch holds frames of one session (object ids are a session's map's), so every triplet compares views
-within a home. The triplet loss reads the box head's feature of every foreground RoI through a linear
-projector trained alongside and dropped after (the paper's ``f_fp``); its output is L2-normalised by default,
-since an unnormalised linear map satisfies any margin by growing its weights (``--normalize-triplet false``
-for the paper's literal form).
+within a home. The triplet loss reads the box head's feature of each pseudo-label's own box (one row per
+object per frame, the paper's "different views of the same object") through a linear projector trained
+alongside and dropped after (the paper's ``f_fp``); its output is L2-normalised by default, since an
+unnormalised linear map satisfies any margin by growing its weights (``--normalize-triplet false`` for the
+paper's literal form). ``L_distil`` is averaged over every RoI the head samples, as torchvision's ``L_cls``
+is, so that at alpha = 0.7 its gradient on the class head stays under L_cls's (the supplement's rule).
+
+Both readings were chosen on val-B (2026-12-21, the frontier sessions' 704 keyframes, three seeds,
+``models/eval/perception.md``): with L_distil averaged over the foreground RoIs only (``--distil-over
+foreground``), 0.7·L_distil's gradient on the class head was 5.1 times L_cls's at the first batches; with the
+triplet over every foreground RoI (``--triplet-on rois``: batch-hard mining picks overlapping RoIs of
+neighbouring objects) L_im cost 4 points of val-B box AP50 on its own. Together, the paper's literal form
+scored val-B 31.2 ± 1.3; this one 36.7 ± 1.3 (SEAL perception 36.1 ± 1.5).
 
 Optimiser: the supplement's SGD (momentum 0.9, weight decay 1e-5, batch 16), but with lr 1e-3, 4 epochs and
 the backbone (MobileNetV3 + FPN) trained, chosen on val-B (2026-12-17, the ground-truth fine-tune on 500
@@ -92,9 +101,9 @@ class Args:
     """Output width of the triplet's linear projector."""
     normalize_triplet: bool = True
     """L2-normalise the projector's output before distances."""
-    triplet_on: str = "rois"
-    """The triplet's rows: ``rois`` (every foreground RoI the head samples, each with its label's object id)
-    or ``labels`` (the box-head feature of each pseudo-label's own box: one row per object per frame)."""
+    triplet_on: str = "labels"
+    """The triplet's rows: ``labels`` (the box-head feature of each pseudo-label's own box: one row per object
+    per frame) or ``rois`` (every foreground RoI the head samples, each with its label's object id)."""
     self_training_threshold: float = 0.5
     """Self-training keeps its own detections with at least this score as labels."""
     epochs: float = 4.0
@@ -117,9 +126,9 @@ class Args:
     checkpoint_every_s: float = 300.0
     max_wall_s: float = 0.0
     """Stop cleanly after this much wall time in this process (0 = no limit); no finetuned.pt then."""
-    distil_over: str = "foreground"
-    """What L_distil is averaged over: ``foreground`` (the RoIs matched to a label, the paper's reading) or
-    ``sampled`` (every RoI the head samples, as L_cls is: a foreground RoI then weighs as much in both)."""
+    distil_over: str = "sampled"
+    """What L_distil is averaged over: ``sampled`` (every RoI the head samples, as L_cls is: a foreground RoI
+    then weighs as much in both) or ``foreground`` (only the RoIs matched to a label)."""
     distil_background: bool = True
     """Keep λ̄_u's background mass in the distillation target (false: renormalised over the classes)."""
     shuffle_labels: bool = False
