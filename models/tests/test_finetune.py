@@ -17,7 +17,7 @@ import pytest
 import torch
 from faster_coco_eval.core import mask as mask_util
 from lookaround_models.curves import scalars_of
-from lookaround_models.detector import finetune
+from lookaround_models.detector import finetune, gradients
 from lookaround_models.detector.classes import categories
 from lookaround_models.detector.model import DetectorConfig, build_detector, load_weights, save_weights
 from PIL import Image
@@ -138,6 +138,25 @@ def test_the_triplet_on_label_boxes_and_the_distillation_over_sampled_rois_train
         bad = args_for(root, labels, weights, "ours", **{flag: value})
         with pytest.raises(SystemExit, match=f"--{flag.replace('_', '-')} '{value}': expected one of"):
             finetune.finetune(bad)
+
+
+def test_gradient_norms_show_the_distillation_averaged_over_sampled_rois_pulling_less(setup):
+    _, labels, weights = setup
+
+    def norms(**kw):
+        a = gradients.Args(weights=str(weights), labels=str(labels), batch_size=4, batches=2, **kw)
+        return gradients.measure(a)
+
+    sampled, foreground = norms(distil_over="sampled"), norms(distil_over="foreground")
+    assert set(sampled) == {"cls", "distil", "im"} and len(sampled["cls"]["all"]) == 2
+    # The same batches and L_cls; the distillation's gradient scaled by the foreground share of the RoIs.
+    assert sampled["cls"] == foreground["cls"]
+    for group in ("class head", "all"):
+        assert all(
+            0 < s < f for s, f in zip(sampled["distil"][group], foreground["distil"][group], strict=True)
+        )
+    table = gradients.markdown(sampled)
+    assert table.count("\n") == 4 and "| cls |" in table and "(1.00)" in table
 
 
 def test_seal_has_no_extra_losses_and_self_training_labels_itself(setup):
