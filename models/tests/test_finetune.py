@@ -123,17 +123,18 @@ def test_ours_trains_heads_with_both_extra_losses_and_keeps_the_backbone(setup):
     assert not torch.equal(b["rpn.head.cls_logits.weight"], t["rpn.head.cls_logits.weight"])
 
 
-def test_the_triplet_on_label_boxes_and_the_distillation_over_sampled_rois_train(setup):
+@pytest.mark.parametrize("triplet_on,distil_over", [("labels", "sampled"), ("rois", "foreground")])
+def test_each_reading_of_the_extra_losses_trains(setup, triplet_on, distil_over):
     root, labels, weights = setup
-    out = root / "labels-variant"
-    a = args_for(root, labels, weights, "ours", triplet_on="labels", distil_over="sampled")
+    out = root / f"{triplet_on}-{distil_over}"
+    a = args_for(root, labels, weights, "ours", triplet_on=triplet_on, distil_over=distil_over)
     a.out_dir, a.epochs = str(out), 1
-    assert finetune.finetune(a) is not None
+    assert load_weights(finetune.finetune(a))[2]["triplet_on"] == triplet_on
     rows = list(csv.DictReader(open(out / "progress.csv")))
-    # One row per label per frame: 4 frames x 2 objects, each object seen in the batch's other frames.
+    # 2 steps; every frame shows both objects, each seen in the batch's other frames: the triplet has anchors.
     assert len(rows) == 2 and all(float(r["loss_im"]) > 0 for r in rows)
-    # Averaged over every sampled RoI, not over the few foreground ones: smaller than L_cls's own scale.
-    assert all(0 < float(r["loss_distil"]) < float(r["loss_classifier"]) for r in rows)
+    if distil_over == "sampled":  # averaged over every sampled RoI, not over the few foreground ones
+        assert all(0 < float(r["loss_distil"]) < float(r["loss_classifier"]) for r in rows)
     for flag, value in (("triplet_on", "boxes"), ("distil_over", "all")):
         bad = args_for(root, labels, weights, "ours", **{flag: value})
         with pytest.raises(SystemExit, match=f"--{flag.replace('_', '-')} '{value}': expected one of"):

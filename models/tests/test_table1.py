@@ -8,12 +8,14 @@ the truth labels of exactly those keyframes), not the numbers (one fine-tune ste
 (2026-12-21, this two-core machine, release binary): 45 s for the grid, 20 s for the Ray run.
 """
 
+import dataclasses
 import json
 import os
 import re
 import shutil
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -55,12 +57,33 @@ def test_a_fine_tunes_key_changes_with_exactly_the_arguments_its_method_reads(mo
     assert key("self-training", {"self_training_threshold": 0.7}) != key("self-training", {})
     assert key("seal", {"self_training_threshold": 0.7}) == key("seal", {})
     assert key("seal", {"lr": 1e-4}) != key("seal", {})
+    # A loss variant sets its own field whatever the flags say: one run, one key.
+    assert key("ours-a1", {"alpha": 0.5}) == key("ours-a1", {})
+    # One value, one key: 1 and 1.0 are the same alpha; a string is not a bool.
+    assert key("ours", {"alpha": 1}) == key("ours", {"alpha": 1.0})
+    with pytest.raises(SystemExit, match="flip='false': expected true or false"):
+        key("seal", {"flip": "false"})
     # A changed default is a changed run: the key follows what runs, not what is written in the flags.
-    ref = stages.FINETUNE_REFERENCE
-    monkeypatch.setattr(stages, "FINETUNE_REFERENCE", {**ref, "alpha": 0.5})
-    assert key("ours", {}) != key("ours", {"alpha": 0.5})
+    before_ours, before_seal = key("ours", {}), key("seal", {})
+
+    @dataclass
+    class Changed(finetune.Args):
+        alpha: float = 0.5
+
+    monkeypatch.setattr(finetune, "Args", Changed)
+    assert key("ours", {}) == key("ours", {"alpha": 0.5}) != before_ours
+    assert key("seal", {}) == before_seal
     with pytest.raises(SystemExit, match=re.escape("fine-tune flags ['threads']: expected some of")):
         key("ours", {"threads": 2})
+
+
+def test_every_fine_tune_field_is_keyed_or_set_by_the_stage():
+    """A field added to lookaround-finetune must be in the reference (so it is keyed) or be one the stage
+    sets itself: otherwise changing it would not change the key."""
+    set_by_stage = {"weights", "labels", "out_dir", "method", "seed", "epochs", "batch_size", "threads"}
+    set_by_stage |= {"checkpoint_every_s", "max_wall_s"}
+    fields = {f.name for f in dataclasses.fields(finetune.Args)}
+    assert fields == set(stages.FINETUNE_REFERENCE) | set_by_stage
 
 
 def test_spread_keeps_the_ends_and_the_count():

@@ -152,6 +152,10 @@ def test_config_prints_the_shipped_file_and_checks_one(lookaround_bin, tmp_path)
     assert parsed["daemon"]["replan_steps"] == 40 and "queue" not in parsed
     good = _run(lookaround_bin, "config", "--check", shipped)
     assert good.returncode == 0 and good.stdout.strip().endswith(": ok"), good.stderr
+    # The other shipped simulator configuration reads too (every key known, every value in range).
+    calibrated = shipped.with_name("sim-detector-learned-B.toml")
+    good = _run(lookaround_bin, "config", "--check", calibrated)
+    assert good.returncode == 0 and good.stdout.strip().endswith(": ok"), good.stderr
     bad_file = tmp_path / "bad.toml"
     bad_file.write_text("[map]\nvoxel_size_m = 0.0\n")
     bad = _run(lookaround_bin, "config", "--check", bad_file)

@@ -59,7 +59,8 @@ class Args:
     epochs: float = 4.0
     batch_size: int = 16
     finetune_flags: str = "{}"
-    """More lookaround-finetune fields as JSON, e.g. '{"triplet_weight": 0.1}' (part of every cell's key)."""
+    """More lookaround-finetune fields as JSON, e.g. '{"triplet_weight": 0.1}' (a cell's key holds
+    the run's differences from stages.FINETUNE_REFERENCE among the fields its method reads)."""
     jobs: int = 1
     """Fine-tunes at once (one core each)."""
     out_dir: str = "out/compare/frontier"

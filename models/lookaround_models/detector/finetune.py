@@ -27,8 +27,8 @@ Both readings were chosen on val-B (2026-12-21, the frontier sessions' 704 keyfr
 ``models/eval/perception.md``): with L_distil averaged over the foreground RoIs only (``--distil-over
 foreground``), 0.7·L_distil's gradient on the class head was 5.1 times L_cls's at the first batches; with the
 triplet over every foreground RoI (``--triplet-on rois``: batch-hard mining picks overlapping RoIs of
-neighbouring objects) L_im cost 4 points of val-B box AP50 on its own. Together, the paper's literal form
-scored val-B 31.2 ± 1.3; this one 36.7 ± 1.3 (SEAL perception 36.1 ± 1.5).
+neighbouring objects) L_im cost 4 points of val-B box AP50 on its own. Together, that earlier reading
+scored val-B 31.2 ± 1.6 (sample s.d. over seeds); this one 36.7 ± 1.6 (SEAL perception 36.1 ± 1.8).
 
 Optimiser: the supplement's SGD (momentum 0.9, weight decay 1e-5, batch 16), but with lr 1e-3, 4 epochs and
 the backbone (MobileNetV3 + FPN) trained, chosen on val-B (2026-12-17, the ground-truth fine-tune on 500
@@ -325,14 +325,20 @@ def self_training_labels(model, root: Path, out: Path, threshold: float) -> Path
     return labels_dir
 
 
+def check(args: Args) -> None:
+    """Refuses (SystemExit naming the flag) a method or a loss reading that does not exist."""
+    for flag, value, choices in (
+        ("method", args.method, METHODS),
+        ("triplet-on", args.triplet_on, TRIPLET_ON),
+        ("distil-over", args.distil_over, DISTIL_OVER),
+    ):
+        if value not in choices:
+            raise SystemExit(f"--{flag} {value!r}: expected one of {', '.join(choices)}")
+
+
 def finetune(args: Args) -> Path | None:
     """Runs the fine-tune; returns ``finetuned.pt``, or None when it stopped early (budget, signal)."""
-    if args.method not in METHODS:
-        raise SystemExit(f"--method {args.method!r}: expected one of {', '.join(METHODS)}")
-    if args.triplet_on not in TRIPLET_ON:
-        raise SystemExit(f"--triplet-on {args.triplet_on!r}: expected one of {', '.join(TRIPLET_ON)}")
-    if args.distil_over not in DISTIL_OVER:
-        raise SystemExit(f"--distil-over {args.distil_over!r}: expected one of {', '.join(DISTIL_OVER)}")
+    check(args)
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(args.threads)
@@ -475,6 +481,11 @@ def finetune(args: Args) -> Path | None:
             "labels": str(labels_root),
             "alpha": args.alpha if args.method == "ours" else 0.0,
             "triplet_weight": args.triplet_weight if args.method == "ours" else 0.0,
+            **(
+                {k: getattr(args, k) for k in ("triplet_on", "distil_over", "distil_background")}
+                if args.method == "ours"
+                else {}
+            ),
             "steps": step,
             "epochs": args.epochs,
             "seed": args.seed,

@@ -7,8 +7,9 @@ The supplement sets the distillation's weight "by empirically comparing the grad
 so that ``L_distil`` does "not dominate over cross-entropy". This measures it: for the first ``--batches``
 batches of the fine-tune's first epoch (its own batching, no step taken), the gradient norm of ``L_cls``, of
 ``alpha * L_distil`` and of ``w_im * L_im`` on the class head (``cls_score``), on the box head and on every
-parameter, as ``lookaround-finetune --method ours`` with the same flags would compute them; printed as a
-Markdown table of medians over the batches, with each term's ratio to ``L_cls``.
+parameter, as ``lookaround-finetune --method ours`` with the same flags computes them at those batches
+(without its random flips; ``--method`` is ignored); printed as a Markdown table of medians over the
+batches, with each term's ratio to ``L_cls``.
 """
 
 from dataclasses import dataclass, fields
@@ -38,10 +39,13 @@ def _norm(loss: torch.Tensor, params: list[torch.Tensor]) -> float:
 def measure(args: Args) -> dict[str, dict[str, list[float]]]:
     """Per term (``cls``, ``distil``, ``im``) and parameter group (``class head``, ``box head``, ``all``), the
     weighted term's gradient norm at each measured batch."""
+    finetune.check(args)
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     model, config, _ = load_weights(Path(args.weights))
     model.train()
+    if not args.train_backbone:
+        model.backbone.eval()  # frozen, as the fine-tune runs it: its norm layers too
     dataset = finetune.PseudoLabels(Path(args.labels))
     projector = nn.Linear(config.box_head_dim, args.projector_dim) if args.triplet_weight > 0 else None
     named = dict(model.named_parameters())

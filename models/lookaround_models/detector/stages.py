@@ -95,6 +95,20 @@ def _base_method(method: str) -> tuple[str, dict]:
     return method, {}
 
 
+def _typed(field: str, value):
+    """A fine-tune flag's value as the type of its field (1 and 1.0 are one run; "false" is not a bool)."""
+    kind = type(FINETUNE_REFERENCE[field])
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise SystemExit(f"fine-tune flag {field}={value!r}: expected true or false (a JSON bool)")
+        return value
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if not isinstance(value, kind):
+        raise SystemExit(f"fine-tune flag {field}={value!r}: expected a {kind.__name__}")
+    return value
+
+
 def finetune_params(
     label: Task,
     method: str,
@@ -109,18 +123,19 @@ def finetune_params(
     ``FINETUNE_REFERENCE`` among the fields the method reads."""
     from lookaround_models.detector.finetune import Args as FinetuneArgs
 
-    base, _ = _base_method(method)
+    base, variant = _base_method(method)
     defaults = {k: getattr(FinetuneArgs(), k) for k in FINETUNE_REFERENCE}
     if unknown := set(flags) - set(FINETUNE_REFERENCE):
         raise SystemExit(
             f"fine-tune flags {sorted(unknown)}: expected some of {', '.join(FINETUNE_REFERENCE)}"
         )
-    run = {**defaults, **flags}
+    run = {**defaults, **{k: _typed(k, v) for k, v in flags.items()}}
     reads = [
         k
         for k in FINETUNE_REFERENCE
         if (base == "ours" or k not in OURS_ONLY)
         and (base == "self-training" or k != "self_training_threshold")
+        and k not in variant  # the variant sets it whatever the flags say
     ]
     return {
         "label": label.key,
