@@ -17,12 +17,13 @@ def _bool(text: str) -> bool:
 
 def dataclass_parser(cls: type, description: str) -> argparse.ArgumentParser:
     """A parser with ``--field-name value`` for every field of ``cls`` (underscores become dashes), its type
-    and default those of the field's default, its help the field's docstring."""
+    and default those of the field's default, its help the field's docstring (inherited ones too)."""
     docs: dict[str, str] = {}
-    body = ast.parse(inspect.getsource(cls)).body[0].body
-    for a, b in itertools.pairwise(body):
-        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
-            docs[a.target.id] = b.value.value
+    for klass in reversed([k for k in cls.__mro__ if "__dataclass_fields__" in vars(k)]):  # a subclass's win
+        body = ast.parse(inspect.getsource(klass)).body[0].body
+        for a, b in itertools.pairwise(body):
+            if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
+                docs[a.target.id] = b.value.value
     parser = argparse.ArgumentParser(
         description=description, formatter_class=argparse.RawDescriptionHelpFormatter
     )
