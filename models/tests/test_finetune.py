@@ -19,6 +19,8 @@ from faster_coco_eval.core import mask as mask_util
 from lookaround_models.curves import scalars_of
 from lookaround_models.detector import finetune, gradients
 from lookaround_models.detector.classes import categories
+from lookaround_models.detector.data import hflip
+from lookaround_models.detector.losses import batch_hard_triplet
 from lookaround_models.detector.model import DetectorConfig, build_detector, load_weights, save_weights
 from PIL import Image
 
@@ -139,6 +141,39 @@ def test_each_reading_of_the_extra_losses_trains(setup, triplet_on, distil_over)
         bad = args_for(root, labels, weights, "ours", **{flag: value})
         with pytest.raises(SystemExit, match=f"--{flag.replace('_', '-')} '{value}': expected one of"):
             finetune.finetune(bad)
+
+
+def test_the_triplet_reads_each_label_box_where_the_network_sees_it(setup, monkeypatch):
+    """The label boxes the triplet pools are the targets' boxes after the flip and the transform's resize."""
+    _, labels, _ = setup
+    torch.manual_seed(0)
+    config = DetectorConfig(backbone="mobilenet_v3_small", min_size=2 * H, max_size=2 * W)
+    model = build_detector(config)
+    model.train()
+    dataset = finetune.PseudoLabels(labels)
+    (image0, target0), (image1, target1) = dataset[0], dataset[1]
+    image1, target1 = hflip(image1, target1)
+    targets = [{k: v for k, v in t.items() if k != "image_id"} for t in (target0, target1)]
+    pooled, triplet_rows = [], []
+    model.roi_heads.box_roi_pool.register_forward_pre_hook(
+        lambda _module, inputs: pooled.append([b.detach().clone() for b in inputs[1]])
+    )
+
+    def recording_triplet(z, keys, frames, margin):
+        triplet_rows.append((keys.clone(), frames.clone()))
+        return batch_hard_triplet(z, keys, frames, margin)
+
+    monkeypatch.setattr(finetune, "batch_hard_triplet", recording_triplet)
+    projector = torch.nn.Linear(config.box_head_dim, 8)
+    finetune.detection_losses(model, projector, [image0, image1], targets, finetune.Args(triplet_on="labels"))
+    # The second pooling is the label boxes': twice the image's size, the second frame mirrored.
+    label_boxes = pooled[1]
+    assert torch.allclose(label_boxes[0], 2 * target0["boxes"])
+    assert torch.allclose(label_boxes[1], 2 * target1["boxes"])
+    assert not torch.allclose(target1["boxes"], dataset[1][1]["boxes"]), "the flip moved the boxes"
+    keys, frames = triplet_rows[0]
+    assert keys.tolist() == target0["object_keys"].tolist() + target1["object_keys"].tolist()
+    assert frames.tolist() == [0] * len(target0["boxes"]) + [1] * len(target1["boxes"])
 
 
 def test_gradient_norms_show_the_distillation_averaged_over_sampled_rois_pulling_less(setup):
