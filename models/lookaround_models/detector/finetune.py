@@ -234,9 +234,7 @@ def detection_losses(model, projector: nn.Module | None, images, targets, args: 
     # The foreground RoIs of the whole batch, flattened like class_logits (image after image).
     offsets = np.cumsum([0] + [len(lab) for lab in labels])[:-1]
     flat = torch.cat([i + int(o) for i, o in zip(positive, offsets, strict=True)])
-    keys = torch.cat([t["object_keys"][m] for t, m in zip(targets_t, positive_matched, strict=True)])
     soft = torch.cat([t["soft"][m] for t, m in zip(targets_t, positive_matched, strict=True)])
-    frames = torch.cat([torch.full((len(m),), j) for j, m in enumerate(positive_matched)])
     losses = {
         **rpn_losses,
         "loss_classifier": loss_classifier,
@@ -251,6 +249,8 @@ def detection_losses(model, projector: nn.Module | None, images, targets, args: 
             frames = torch.cat([torch.full((len(b),), j) for j, b in enumerate(label_boxes)])
         else:
             rows = box_features[flat]
+            keys = torch.cat([t["object_keys"][m] for t, m in zip(targets_t, positive_matched, strict=True)])
+            frames = torch.cat([torch.full((len(m),), j) for j, m in enumerate(positive_matched)])
         z = projector(rows)
         if args.normalize_triplet:
             z = F.normalize(z, dim=-1)
@@ -273,6 +273,19 @@ def distillation(logits: torch.Tensor, soft: torch.Tensor, sampled: int, args: A
     if args.distil_over == "sampled":
         loss = loss * len(logits) / max(sampled, 1)
     return loss
+
+
+def load_batch(dataset: PseudoLabels, indices: list[int], flips: list[bool]) -> tuple[list, list]:
+    """The images and targets (as the model's training call takes them) of ``dataset[indices]``, each
+    mirrored left to right where ``flips`` says so."""
+    images, targets = [], []
+    for index, flip in zip(indices, flips, strict=True):
+        image, target = dataset[index]
+        if flip:
+            image, target = hflip(image, target)
+        images.append(image)
+        targets.append({k: v for k, v in target.items() if k != "image_id"})
+    return images, targets
 
 
 def weighted_total(losses: dict, args: Args) -> torch.Tensor:
@@ -426,16 +439,12 @@ def finetune(args: Args) -> Path | None:
         epoch, k = divmod(step, steps_per_epoch)
         batch_idx = session_batches(dataset, args.batch_size, args.seed, epoch)[k]
         t0 = time.monotonic()
-        images, targets = [], []
-        for j, index in enumerate(batch_idx):
-            image, target = dataset[index]
-            draw = torch.rand(
-                (), generator=torch.Generator().manual_seed(args.seed * 1_000_003 + step * 97 + j)
-            )
-            if args.flip and draw < 0.5:
-                image, target = hflip(image, target)
-            images.append(image)
-            targets.append({k2: v for k2, v in target.items() if k2 != "image_id"})
+        draws = [
+            torch.Generator().manual_seed(args.seed * 1_000_003 + step * 97 + j)
+            for j in range(len(batch_idx))
+        ]
+        flips = [args.flip and float(torch.rand((), generator=g)) < 0.5 for g in draws]
+        images, targets = load_batch(dataset, batch_idx, flips)
         losses = detection_losses(model, projector, images, targets, args)
         loss = weighted_total(losses, args)
         opt.zero_grad(set_to_none=True)

@@ -56,11 +56,7 @@ def measure(args: Args) -> dict[str, dict[str, list[float]]]:
     }
     out: dict[str, dict[str, list[float]]] = {}
     for batch in finetune.session_batches(dataset, args.batch_size, args.seed, 0)[: args.batches]:
-        images, targets = [], []
-        for index in batch:
-            image, target = dataset[index]
-            images.append(image)
-            targets.append({k: v for k, v in target.items() if k != "image_id"})
+        images, targets = finetune.load_batch(dataset, batch, [False] * len(batch))
         losses = finetune.detection_losses(model, projector, images, targets, args)
         terms = {"cls": losses["loss_classifier"], "distil": args.alpha * losses["loss_distil"]}
         if projector is not None:

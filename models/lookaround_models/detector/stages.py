@@ -124,7 +124,8 @@ def finetune_params(
     from lookaround_models.detector.finetune import Args as FinetuneArgs
 
     base, variant = _base_method(method)
-    defaults = {k: getattr(FinetuneArgs(), k) for k in FINETUNE_REFERENCE}
+    today = FinetuneArgs()
+    defaults = {k: getattr(today, k) for k in FINETUNE_REFERENCE}
     if unknown := set(flags) - set(FINETUNE_REFERENCE):
         raise SystemExit(
             f"fine-tune flags {sorted(unknown)}: expected some of {', '.join(FINETUNE_REFERENCE)}"
