@@ -1,0 +1,397 @@
+"""How much disagreement a goal can reach at all: a look-ahead oracle beside the exploration policies.
+
+    python -m lookaround_models.oracle                  # 30 test scenes x 4 seeds: models/eval/oracle.md
+    python -m lookaround_models.oracle --scenes 1 --seeds 1 --steps 60 --grid 2 --out-dir /tmp/oracle
+
+A policy trained to seek disagreement should gather more of it than one that ignores it (frontier
+exploration). Whether any policy can is bounded by what the goals on offer reach: if no goal of a decision
+finds more disagreement than frontier's own, there is nothing for a policy to learn. The oracle measures it.
+At every decision it tries each candidate goal, the centres of a ``--grid`` x ``--grid`` tiling of the policy
+window and the frontier goal the daemon would choose, by playing the episode again from its reset with the
+decisions taken so far and then that candidate (the simulator, the synthetic detector and the goal loop are
+deterministic for a scene and episode seed: checked on every replay), and keeps the candidate that gathered
+the most total disagreement (Eq. 1, the entropy of the mean softmax summed over the map's objects) per
+simulator step. It is greedy (one decision ahead) and knows the future, so it is neither a policy nor a strict
+upper bound, but a goal it finds is one a policy could have chosen from the same window.
+
+Beside it, the same episodes driven by ``--policies`` (``lookaround-eval-policies``'s code: the daemon's own
+goal sources and ONNX runner). Written: per decision whether the oracle's goal was frontier's and how much
+more it gathered than frontier's; across each decision's candidates, how the disagreement they gather follows
+the floor they add (Spearman's rank correlation, the share of decisions whose best candidate for disagreement
+is also the best for new area). Each episode is cached as JSON under ``--out-dir`` (a stopped run resumes).
+"""
+
+import hashlib
+import json
+import random
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from lookaround_models.cli import dataclass_parser
+from lookaround_models.eval_policies import POLICIES, TEST_FIRST_SEED, episode_metrics, mean_std, run_policy
+from lookaround_models.eval_policies import Args as EvalArgs
+from lookaround_models.gym_env import ROOT, GymError, GymProcess, find_binary
+
+FRONTIER = "A"
+"""A candidate that is the child's own frontier goal (``lookaround gym --policy frontier``'s ``A`` step)."""
+REPLAY_TOLERANCE = 1e-9
+"""Largest difference in total disagreement a replayed decision may show against its first play."""
+BOOTSTRAP_RESAMPLES = 4000
+
+
+@dataclass
+class Args:
+    """Arguments of one oracle run (every field is a ``--flag``; underscores become dashes)."""
+
+    scenes: int = 30
+    """Test scenes: the first N of the test split (seeds 1_100_000 + i)."""
+    seeds: int = 4
+    """Episode seeds per scene (0..N), as ``lookaround-eval-policies --seeds``."""
+    steps: int = 300
+    """Simulator steps per episode (paper: 300)."""
+    grid: int = 3
+    """Candidate goals per decision: the centres of a grid x grid tiling of the window, and frontier's."""
+    config: str = str(ROOT / "models" / "train_small.toml")
+    """The lookaround TOML of the simulator children (the one the policies were trained with)."""
+    policies: str = "random,frontier,coverage,lookaround-entropy"
+    """Policies run on the same episodes for the paired comparison (``lookaround-eval-policies`` names)."""
+    policies_dir: str = str(ROOT / "models" / "policies")
+    """Where the learned policies are, one ``<name>.onnx`` each."""
+    out_dir: str = str(ROOT / "out" / "oracle")
+    """Where each episode's JSON goes (one directory per config file and its content's digest); a stopped run
+    resumes from it (a rebuilt binary that plays differently is not noticed: delete the directory)."""
+    report: str = str(ROOT / "models" / "eval" / "oracle.md")
+    """The Markdown page written at the end."""
+    binary: str = ""
+    """The lookaround binary; $LOOKAROUND_BIN, else target/release, else target/debug if empty."""
+    workers: int = 2
+    """Episodes played at the same time (one simulator child each)."""
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    parser = dataclass_parser(Args, __doc__)
+    args = Args(**vars(parser.parse_args(argv)))
+    if min(args.scenes, args.seeds, args.steps, args.grid, args.workers) < 1:
+        parser.error("--scenes, --seeds, --steps, --grid and --workers must be at least 1")
+    known = {p.name for p in POLICIES}
+    unknown = [name for name in args.policies.split(",") if name not in known]
+    if unknown:
+        parser.error(f"--policies: unknown {', '.join(unknown)}; expected some of {', '.join(sorted(known))}")
+    return args
+
+
+def candidates(grid: int) -> list:
+    """Frontier's own goal first (it wins ties), then the grid's centres as window coordinates (u, v)."""
+    centres = [(i + 0.5) / grid for i in range(grid)]
+    return [FRONTIER, *((u, v) for v in centres for u in centres)]
+
+
+class Replayer:
+    """One ``lookaround gym --policy frontier`` child that plays an episode's decisions from its reset."""
+
+    def __init__(self, args: Args, binary: Path):
+        self.child = GymProcess(
+            "lookaround-entropy",
+            binary=binary,
+            config=Path(args.config),
+            episode_steps=args.steps,
+            policy="frontier",
+        )
+
+    def decide(self, goal) -> tuple[float, bool, dict]:
+        if goal == FRONTIER:
+            self.child.send_own_step()
+        else:
+            self.child.send_step(*goal)
+        _, reward, done, info = self.child.recv()
+        return reward, done, info
+
+    def play(self, scene: int, seed: int, history: list[dict], goal) -> tuple[bool, dict, dict]:
+        """The episode's reset, ``history``'s decisions (each checked against its recorded total), then
+        ``goal``: whether the episode ended, the info before ``goal`` and the info after it."""
+        self.child.send_reset(TEST_FIRST_SEED + scene, seed)
+        _, _, _, before = self.child.recv()
+        for step in history:
+            _, done, before = self.decide(step["goal"])
+            drift = abs(before["total_disagreement"] - step["total_disagreement"])
+            if done or drift > REPLAY_TOLERANCE:
+                raise GymError(
+                    f"scene {scene} seed {seed}: decision {len(history)} replayed differently "
+                    f"(done {done}, total disagreement off by {drift:.3g}): the episode is not deterministic"
+                )
+        done, after = self.decide(goal)[1:]
+        return done, before, after
+
+    def close(self) -> None:
+        self.child.close()
+
+
+def oracle_episode(replayer: Replayer, scene: int, seed: int, goals: list) -> dict:
+    """One episode driven by the oracle: its metrics and every decision's candidates."""
+    history: list[dict] = []
+    while True:
+        tried = []
+        for goal in goals:
+            done, before, after = replayer.play(scene, seed, history, goal)
+            steps = after["sim_steps"] - before["sim_steps"]
+            gain = after["total_disagreement"] - before["total_disagreement"]
+            tried.append(
+                {
+                    "goal": goal,
+                    "gain": gain,
+                    "steps": steps,
+                    "rate": gain / max(steps, 1),
+                    "explored_gain_m2": after["explored_m2"] - before["explored_m2"],
+                    "done": done,
+                    "after": after,
+                }
+            )
+        best = max(tried, key=lambda t: t["rate"])  # the first of equals: frontier's
+        history.append({"goal": best["goal"], "total_disagreement": best["after"]["total_disagreement"]})
+        history[-1]["candidates"] = [{k: v for k, v in t.items() if k != "after"} for t in tried]
+        if best["done"]:
+            return {"scene": scene, "seed": seed, **episode_metrics(best["after"]), "decisions": history}
+
+
+def run_oracle(args: Args, binary: Path, cache: Path) -> list[dict]:
+    """Every oracle episode, from ``cache`` where played before; ``workers`` children at a time."""
+    cache.mkdir(parents=True, exist_ok=True)
+    todo = [(scene, seed) for scene in range(args.scenes) for seed in range(args.seeds)]
+    goals = candidates(args.grid)
+    lock = threading.Lock()
+
+    def path(scene: int, seed: int) -> Path:
+        return cache / f"oracle-grid{args.grid}-steps{args.steps}-s{scene}-e{seed}.json"
+
+    def work() -> None:
+        replayer = None
+        try:
+            while True:
+                with lock:
+                    pending = [e for e in todo if not path(*e).exists() and e not in taken]
+                    if not pending:
+                        return
+                    taken.add(pending[0])
+                scene, seed = pending[0]
+                replayer = replayer or Replayer(args, binary)
+                started = time.monotonic()
+                episode = oracle_episode(replayer, scene, seed, goals)
+                tmp = path(scene, seed).with_suffix(".tmp")
+                tmp.write_text(json.dumps(episode))
+                tmp.rename(path(scene, seed))
+                print(
+                    f"oracle: scene {scene} seed {seed}: disagreement {episode['disagreement']:.1f}, "
+                    f"{len(episode['decisions'])} decisions in {time.monotonic() - started:.0f} s",
+                    flush=True,
+                )
+        finally:
+            if replayer is not None:
+                replayer.close()
+
+    taken: set = set()
+    threads = [threading.Thread(target=work) for _ in range(args.workers)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    missing = [e for e in todo if not path(*e).exists()]
+    if missing:
+        raise SystemExit(
+            f"oracle: {len(missing)} episodes failed (first: scene, seed {missing[0]}); see above"
+        )
+    return [json.loads(path(*e).read_text()) for e in todo]
+
+
+def run_policies(args: Args, binary: Path, cache: Path) -> dict[str, list[dict]]:
+    """The comparison policies' episodes (the same scenes and seeds), from ``cache`` where run before."""
+    by_name = {p.name: p for p in POLICIES}
+    eval_args = EvalArgs(
+        scenes=args.scenes,
+        seeds=args.seeds,
+        steps=args.steps,
+        policies_dir=args.policies_dir,
+        config=args.config,
+    )
+    out = {}
+    for name in args.policies.split(","):
+        path = cache / f"policy-{name}-steps{args.steps}-{args.scenes}x{args.seeds}.json"
+        if not path.exists():
+            result = run_policy(by_name[name], eval_args, binary)
+            if "missing" in result:
+                raise SystemExit(f"oracle: policy {name}: {result['missing']}")
+            path.write_text(json.dumps(result["episodes"]))
+            print(f"oracle: {name}: {len(result['episodes'])} episodes", flush=True)
+        out[name] = json.loads(path.read_text())
+    return out
+
+
+def paired(a: list[dict], b: list[dict], key: str) -> dict:
+    """``a - b`` paired by scene and seed: mean, spread over seeds (each seed's mean over the scenes, as
+    ``lookaround-eval-policies``), and a 95 % bootstrap interval resampling scenes (a scene's seeds
+    together)."""
+    by = {(e["scene"], e["seed"]): e[key] for e in b}
+    diff = {(e["scene"], e["seed"]): e[key] - by[(e["scene"], e["seed"])] for e in a}
+    seeds = sorted({s for _, s in diff})
+    scenes = sorted({s for s, _ in diff})
+    per_seed = [statistics.fmean(d for (_, s), d in diff.items() if s == seed) for seed in seeds]
+    per_scene = {sc: [d for (s, _), d in diff.items() if s == sc] for sc in scenes}
+    rng = random.Random(0)
+    means = []
+    for _ in range(BOOTSTRAP_RESAMPLES):
+        pick = [d for sc in rng.choices(scenes, k=len(scenes)) for d in per_scene[sc]]
+        means.append(statistics.fmean(pick))
+    means.sort()
+    lo, hi = means[int(0.025 * len(means))], means[int(0.975 * len(means)) - 1]
+    mean, spread = mean_std(per_seed)
+    return {"mean": mean, "spread": spread, "low": lo, "high": hi}
+
+
+def spearman(x: list[float], y: list[float]) -> float | None:
+    """Spearman's rank correlation (average ranks for ties); None when either side is constant."""
+
+    def ranks(values: list[float]) -> list[float]:
+        order = sorted(range(len(values)), key=values.__getitem__)
+        r = [0.0] * len(values)
+        i = 0
+        while i < len(order):
+            j = i
+            while j + 1 < len(order) and values[order[j + 1]] == values[order[i]]:
+                j += 1
+            for k in range(i, j + 1):
+                r[order[k]] = (i + j) / 2
+            i = j + 1
+        return r
+
+    rx, ry = ranks(x), ranks(y)
+    if len(set(rx)) < 2 or len(set(ry)) < 2:
+        return None
+    return statistics.correlation(rx, ry)
+
+
+def decision_stats(episodes: list[dict]) -> dict:
+    """What the oracle's decisions say about the goals on offer."""
+    decisions = [d for e in episodes for d in e["decisions"]]
+    chose_frontier = sum(d["goal"] == FRONTIER for d in decisions)
+    over_frontier = [max(c["gain"] for c in d["candidates"]) - d["candidates"][0]["gain"] for d in decisions]
+    rhos = [
+        r
+        for d in decisions
+        if (
+            r := spearman(
+                [c["gain"] for c in d["candidates"]], [c["explored_gain_m2"] for c in d["candidates"]]
+            )
+        )
+        is not None
+    ]
+    same_best = sum(
+        max(d["candidates"], key=lambda c: c["gain"])
+        is max(d["candidates"], key=lambda c: c["explored_gain_m2"])
+        for d in decisions
+    )
+    nothing = sum(max(c["gain"] for c in d["candidates"]) <= 1e-9 for d in decisions)
+    return {
+        "decisions": len(decisions),
+        "chose_frontier": chose_frontier,
+        "best_over_frontier": statistics.fmean(over_frontier),
+        "spearman_mean": statistics.fmean(rhos) if rhos else None,
+        "spearman_n": len(rhos),
+        "same_best": same_best,
+        "no_gain": nothing,
+    }
+
+
+def write_report(args: Args, argv: list[str], oracle: list[dict], runs: dict, seconds: float) -> str:
+    commit = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+    ).stdout.strip()
+    command = " ".join(["python -m lookaround_models.oracle", *argv])
+    rows = {"oracle": oracle, **runs}
+    lines = [
+        "# How much disagreement a goal can reach: a look-ahead oracle",
+        "",
+        f"Generated by `{command}` (commit {commit or 'unknown'}, {seconds:.0f} s). Test scenes "
+        f"{TEST_FIRST_SEED}..{TEST_FIRST_SEED + args.scenes - 1} x episode seeds 0..{args.seeds - 1}, "
+        f"{args.steps} simulator steps, simulator config `{Path(args.config).name}`. The oracle tries "
+        f"{args.grid * args.grid + 1} goals per decision (the centres of a {args.grid} x {args.grid} tiling "
+        "of the policy window and frontier's goal) and keeps the one that gathers the most total "
+        "disagreement per step "
+        "(`python -m lookaround_models.oracle --help`). Mean ± standard deviation over the episodes.",
+        "",
+        "| goals from | total disagreement | explored (m²) | target objects seen | views per object |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for name, episodes in rows.items():
+        cells = [
+            f"{m:.2f} ± {s:.2f}"
+            for m, s in (mean_std([e[k] for e in episodes]) for k in ("disagreement", "explored_m2"))
+        ]
+        cells += [
+            f"{statistics.fmean(e[k] for e in episodes):.1f}" for k in ("targets_seen", "views_per_object")
+        ]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "## Paired margins (same scene and seed)",
+        "",
+        "± is the spread over seeds (each seed's mean over the scenes); the interval is a 95 % bootstrap "
+        "resampling scenes.",
+        "",
+        "| margin | total disagreement | 95 % interval | explored (m²) |",
+        "|---|---:|---:|---:|",
+    ]
+    pairs = [(a, b) for a in rows for b in ("frontier", "random") if a not in (b, "random") and b in rows]
+    pairs += [(a, "lookaround-entropy") for a in ("oracle",) if "lookaround-entropy" in rows]
+    for a, b in pairs:
+        d = paired(rows[a], rows[b], "disagreement")
+        x = paired(rows[a], rows[b], "explored_m2")
+        lines.append(
+            f"| {a} - {b} | {d['mean']:+.2f} ± {d['spread']:.2f} | [{d['low']:+.2f}, {d['high']:+.2f}] "
+            f"| {x['mean']:+.1f} ± {x['spread']:.1f} |"
+        )
+    s = decision_stats(oracle)
+    rho = "—" if s["spearman_mean"] is None else f"{s['spearman_mean']:+.2f}"
+    lines += [
+        "",
+        "## The oracle's decisions",
+        "",
+        f"- Decisions: {s['decisions']}; the oracle kept frontier's goal in {s['chose_frontier']} "
+        f"({100 * s['chose_frontier'] / s['decisions']:.0f} %).",
+        f"- The best candidate gathered {s['best_over_frontier']:+.2f} more total disagreement than "
+        "frontier's goal, per decision on average.",
+        f"- No candidate gathered any disagreement in {s['no_gain']} decisions "
+        f"({100 * s['no_gain'] / s['decisions']:.0f} %).",
+        f"- Across a decision's candidates, disagreement gathered and floor added: Spearman {rho} on average "
+        f"({s['spearman_n']} decisions with both varying); the best candidate for disagreement is also the "
+        f"best for new floor in {s['same_best']} ({100 * s['same_best'] / s['decisions']:.0f} %).",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    args = parse_args(argv)
+    binary = Path(args.binary) if args.binary else find_binary()
+    config = Path(args.config)
+    digest = hashlib.sha256(config.read_bytes()).hexdigest()[:12]
+    cache = Path(args.out_dir) / f"{config.stem}-{digest}"
+    cache.mkdir(parents=True, exist_ok=True)
+    started = time.monotonic()
+    print(
+        f"oracle: {args.scenes} scenes x {args.seeds} seeds, {len(candidates(args.grid))} goals", flush=True
+    )
+    runs = run_policies(args, binary, cache)
+    oracle = run_oracle(args, binary, cache)
+    report = Path(args.report)
+    report.parent.mkdir(parents=True, exist_ok=True)
+    report.write_text(write_report(args, argv, oracle, runs, time.monotonic() - started))
+    (cache / "args.json").write_text(json.dumps(asdict(args)))
+    print(f"oracle: wrote {report} in {time.monotonic() - started:.0f} s", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,69 @@
+"""The look-ahead oracle on one short test episode: its replays are checked, its choice is the best
+candidate, its frontier candidate is the frontier policy's own goal, and the page has every row."""
+
+import json
+import re
+import subprocess
+import sys
+
+import pytest
+from lookaround_models.gym_env import GymError
+from lookaround_models.oracle import FRONTIER, Args, Replayer, candidates
+
+
+def test_oracle_episode_and_page(tmp_path, lookaround_bin, small_config):
+    out, report = tmp_path / "oracle", tmp_path / "oracle.md"
+    cmd = [
+        *[sys.executable, "-m", "lookaround_models.oracle", "--binary", str(lookaround_bin)],
+        *["--config", str(small_config), "--scenes", "1", "--seeds", "1", "--steps", "40", "--grid", "2"],
+        *["--policies", "random,frontier", "--out-dir", str(out), "--report", str(report), "--workers", "1"],
+    ]
+    log = subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=600).stdout
+    assert "wrote" in log
+    (cache,) = out.iterdir()
+    episode = json.loads(next(cache.glob("oracle-*.json")).read_text())
+    frontier = json.loads(next(cache.glob("policy-frontier-*.json")).read_text())[0]
+
+    decisions = episode["decisions"]
+    assert decisions
+    for d in decisions:
+        assert [
+            c["goal"] if c["goal"] == FRONTIER else tuple(c["goal"]) for c in d["candidates"]
+        ] == candidates(2)
+        best = max(d["candidates"], key=lambda c: c["rate"])
+        assert d["goal"] == best["goal"], d
+    # Until the oracle first leaves frontier's goal, it drives frontier's episode: if that is every decision,
+    # the two episodes end alike.
+    if all(d["goal"] == FRONTIER for d in decisions):
+        assert episode["disagreement"] == pytest.approx(frontier["disagreement"], abs=1e-9)
+        assert episode["explored_m2"] == pytest.approx(frontier["explored_m2"], abs=1e-9)
+    assert (
+        sum(
+            c["steps"]
+            for c in [next(c for c in d["candidates"] if c["goal"] == d["goal"]) for d in decisions]
+        )
+        == 40
+    )
+
+    page = report.read_text()
+    rows = re.findall(r"^\| (oracle|random|frontier) \| ([0-9.]+) ± ", page, re.M)
+    assert [name for name, _ in rows] == ["oracle", "random", "frontier"], page
+    assert re.search(
+        r"^\| oracle - frontier \| [+-][0-9.]+ ± [0-9.]+ \| \[[+-][0-9.]+, [+-][0-9.]+\] \|", page, re.M
+    )
+    assert f"Decisions: {len(decisions)};" in page
+
+    # A replay that does not reproduce its recorded total is refused, not averaged in.
+    replayer = Replayer(Args(config=str(small_config), steps=40), lookaround_bin)
+    try:
+        first = decisions[0]["candidates"][0]
+        assert first["goal"] == FRONTIER
+        done, _, after = replayer.play(0, 0, [], FRONTIER)
+        recorded = [{"goal": FRONTIER, "total_disagreement": after["total_disagreement"]}]
+        if not done:
+            replayer.play(0, 0, recorded, FRONTIER)  # replays as recorded
+        recorded[0]["total_disagreement"] += 1.0
+        with pytest.raises(GymError, match="replayed differently"):
+            replayer.play(0, 0, recorded, FRONTIER)
+    finally:
+        replayer.close()
