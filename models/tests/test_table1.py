@@ -13,8 +13,10 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -158,3 +160,59 @@ def test_the_ci_grid_has_the_tables_shape_and_resumes_a_lost_cell_on_ray(tmp_pat
     assert (
         finetune.dir / "result.json"
     ).stat().st_mtime_ns == finetuned_at  # the fine-tune was not run again
+
+
+RUNNER_SCRIPT = """
+import os, sys, time
+from pathlib import Path
+from lookaround_models.detector import stages
+
+def nap(p, out):
+    Path(p["pids"], str(os.getpid())).touch()
+    time.sleep(p["seconds"])
+    return {}
+
+stages.STAGES["nap"] = nap  # also in the spawned workers, which import this file as __mp_main__
+
+if __name__ == "__main__":
+    root, pids = sys.argv[1], sys.argv[2]
+    tasks = [stages.Task("nap", {"pids": pids, "seconds": 300, "i": i}, root) for i in range(6)]
+    stages.Runner(2, "", "test").map(tasks, "naps")
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return False
+    return state != "Z"
+
+
+def test_a_stopped_grid_stops_its_pool_workers(tmp_path):
+    # The grid's process killed alone (SIGTERM, as systemd or a shell's kill sends it): its two spawn
+    # workers, each in a task that would nap 300 s, go with it, and the four queued tasks never start.
+    script, pids = tmp_path / "grid.py", tmp_path / "pids"
+    script.write_text(RUNNER_SCRIPT)
+    pids.mkdir()
+    grid = subprocess.Popen([sys.executable, str(script), str(tmp_path / "root"), str(pids)])
+    try:
+        for _ in range(600):
+            if len(list(pids.iterdir())) == 2 or grid.poll() is not None:
+                break
+            time.sleep(0.1)
+        workers = [int(p.name) for p in pids.iterdir()]
+        assert len(workers) == 2, f"the grid's workers did not start (grid exit status {grid.poll()})"
+        grid.terminate()
+        grid.wait(timeout=30)
+        for _ in range(300):
+            if not any(_alive(pid) for pid in workers):
+                break
+            time.sleep(0.1)
+        assert not [pid for pid in workers if _alive(pid)], "a pool worker outlived its grid by 30 s"
+        assert len(list(pids.iterdir())) == 2, "a task queued before the grid stopped ran after it"
+    finally:
+        grid.kill()
+        for pid in [int(p.name) for p in pids.iterdir()]:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)

@@ -24,6 +24,7 @@ The stages:
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import hashlib
 import json
 import math
@@ -233,6 +234,32 @@ def _lost(task: Task, e: BaseException) -> dict:
     }
 
 
+PR_SET_PDEATHSIG = 1
+"""prctl(2): the signal a process gets when its parent dies (Linux)."""
+_GRID_PROCESS: int | None = None
+"""In a pool worker, the process id of the grid that started it."""
+
+
+def _worker_start(parent: int) -> None:
+    """A pool worker's start: SIGTERM when the grid's process dies (Linux's parent-death signal), so a grid
+    that is stopped stops its workers (a fine-tune at its next step, its checkpoint kept) instead of leaving
+    them to run the tasks already queued to them."""
+    global _GRID_PROCESS
+    _GRID_PROCESS = parent
+    with contextlib.suppress(OSError, AttributeError):  # elsewhere than Linux: ``_pool_execute`` still checks
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    if os.getppid() != parent:  # died before the signal was armed
+        os._exit(1)
+
+
+def _pool_execute(task: Task) -> dict:
+    """``execute_or_error`` in a pool worker, unless the grid's process is gone (the task was queued before
+    it stopped: nobody is left to read its result)."""
+    if _GRID_PROCESS is not None and os.getppid() != _GRID_PROCESS:
+        os._exit(1)
+    return execute_or_error(task)
+
+
 class Runner:
     """Runs phases of independent tasks on a local process pool or on Ray."""
 
@@ -272,8 +299,13 @@ class Runner:
             # One pool for the whole grid (a worker imports torch once); spawn, not fork: a worker starts
             # clean rather than as a copy of this process.
             if self.pool is None:
-                self.pool = ProcessPoolExecutor(self.jobs, mp_context=get_context("spawn"))
-            futures = [(t, self.pool.submit(execute_or_error, t)) for t in tasks]
+                self.pool = ProcessPoolExecutor(
+                    self.jobs,
+                    mp_context=get_context("spawn"),
+                    initializer=_worker_start,
+                    initargs=(os.getpid(),),
+                )
+            futures = [(t, self.pool.submit(_pool_execute, t)) for t in tasks]
             results = []
             for t, f in futures:
                 try:
