@@ -61,6 +61,14 @@ def test_a_fine_tunes_key_changes_with_exactly_the_arguments_its_method_reads(mo
     assert key("seal", {"lr": 1e-4}) != key("seal", {})
     # A loss variant sets its own field whatever the flags say: one run, one key.
     assert key("ours-a1", {"alpha": 0.5}) == key("ours-a1", {})
+    # A loss switched off does not read its fields: without L_im the triplet's, at alpha 0 the distillation's.
+    triplet = {"triplet_on": "rois", "margin": 0.5, "projector_dim": 64, "normalize_triplet": False}
+    assert key("ours-no-im", triplet) == key("ours-no-im", {}) != key("ours", triplet)
+    assert key("ours", triplet) != key("ours", {})
+    distil = {"distil_over": "foreground", "distil_background": False}
+    assert key("ours-a0", distil) == key("ours-a0", {})
+    assert key("ours-a0", {"margin": 0.5}) != key("ours-a0", {})
+    assert key("ours-no-im", distil) != key("ours-no-im", {})
     # One value, one key: 1 and 1.0 are the same alpha; a string is not a bool.
     assert key("ours", {"alpha": 1}) == key("ours", {"alpha": 1.0})
     with pytest.raises(SystemExit, match="flip='false': expected true or false"):

@@ -86,6 +86,13 @@ OURS_ONLY = (
     "distil_background",
 )
 
+#: Fields a run reads only while its gate (a loss's weight) is not zero: the triplet's without ``L_im``
+#: (no projector is built), the distillation's at ``alpha = 0``.
+GATED = {
+    "triplet_weight": ("margin", "projector_dim", "normalize_triplet", "triplet_on"),
+    "alpha": ("distil_over", "distil_background"),
+}
+
 
 def _base_method(method: str) -> tuple[str, dict]:
     """The ``lookaround-finetune`` method a grid method runs and the flags it adds."""
@@ -131,13 +138,14 @@ def finetune_params(
         raise SystemExit(
             f"fine-tune flags {sorted(unknown)}: expected some of {', '.join(FINETUNE_REFERENCE)}"
         )
-    run = {**defaults, **{k: _typed(k, v) for k, v in flags.items()}}
+    run = {**defaults, **{k: _typed(k, v) for k, v in flags.items()}, **variant}
     reads = [
         k
         for k in FINETUNE_REFERENCE
         if (base == "ours" or k not in OURS_ONLY)
         and (base == "self-training" or k != "self_training_threshold")
         and k not in variant  # the variant sets it whatever the flags say
+        and not any(k in gated and run[gate] == 0 for gate, gated in GATED.items())
     ]
     return {
         "label": label.key,
