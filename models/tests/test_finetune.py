@@ -243,3 +243,34 @@ def test_a_signal_stops_cleanly_and_a_new_start_resumes(setup, tmp_path):
     assert int(torch.load(out / "checkpoint.pt", weights_only=False)["step"]) == done, "resumed, then stopped"
     with pytest.raises(SystemExit, match="--method was 'ours', now 'seal'"):
         finetune.finetune(finetune.Args(**{**resumed.__dict__, "method": "seal"}))
+
+
+def test_min_support_drops_the_objects_the_frames_detections_rarely_confirm(setup, tmp_path):
+    # Object 7 (left box) confirmed in 3 of home_a's 4 frames and 1 of home_b's; object 8 in none but one
+    # frame, where the detection is shifted to IoU 1/3 (below 0.5: not a confirmation). Shares are per
+    # session: (home_a, 7) 0.75, (home_b, 7) 0.25, (home_a, 8) 0, (home_b, 8) 0.
+    _, labels, weights = setup
+    dataset = finetune.PseudoLabels(labels)
+    box = {(a["image_id"], a["object_id"]): a["bbox"] for anns in dataset.anns.values() for a in anns}
+    detections = [
+        {"image_id": i, "bbox": box[(i, 7)], "score": 0.9, "category_id": 3} for i in (0, 1, 2, 100)
+    ]
+    x, y, w, h = box[(3, 8)]
+    detections.append({"image_id": 3, "bbox": [x + w / 2, y, w, h], "score": 0.9, "category_id": 5})
+    own = tmp_path / "labels"
+    own.mkdir()
+    for name in ("annotations.json", "images"):
+        (own / name).symlink_to(labels / name)
+    (own / "detections.json").write_text(json.dumps(detections))
+
+    support = finetune.PseudoLabels(own, min_support=0.5).support
+    assert support == {("home_a", 7): 0.75, ("home_b", 7): 0.25, ("home_a", 8): 0.0, ("home_b", 8): 0.0}
+    kept = finetune.PseudoLabels(own, min_support=0.5)
+    assert len(kept) == 8 and set(kept.keys) == {("home_a", 7)}
+    assert [len(kept.anns[i]) for i in kept.ids] == [1, 1, 1, 1, 0, 0, 0, 0]
+    assert len(finetune.PseudoLabels(own, min_support=0.2).keys) == 2
+    with pytest.raises(SystemExit, match=r"detections\.json missing"):
+        finetune.PseudoLabels(labels, min_support=0.5)
+    # The fine-tune reads it for map labels and says what it dropped.
+    path = finetune.finetune(args_for(tmp_path, own, weights, "seal", min_support=0.5))
+    assert load_weights(path)[2]["min_support"] == 0.5

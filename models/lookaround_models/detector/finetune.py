@@ -57,6 +57,7 @@ import torch.nn.functional as F
 from faster_coco_eval.core import mask as mask_util
 from torch import nn
 from torchvision.models.detection.roi_heads import fastrcnn_loss, maskrcnn_loss
+from torchvision.ops import box_iou
 
 from lookaround_models.cli import dataclass_parser
 from lookaround_models.curves import Curves
@@ -131,6 +132,11 @@ class Args:
     then weighs as much in both) or ``foreground`` (only the RoIs matched to a label)."""
     distil_background: bool = True
     """Keep λ̄_u's background mass in the distillation target (false: renormalised over the classes)."""
+    min_support: float = 0.0
+    """Map labels only (ours, seal): drop the objects that the frames' own detections confirm in less than
+    this share of the keyframes they are labelled in (a detection of the frame, any class, whose box
+    overlaps the label's at IoU >= 0.5; the labels' ``detections.json``, as ``lookaround reconcile`` writes
+    it). 0 keeps every object (the paper)."""
     shuffle_labels: bool = False
     """A control, not a method: every label's class becomes another one (seeded), λ̄ one-hot on it; the
     candidate the nightly job's gate must refuse."""
@@ -140,19 +146,30 @@ class PseudoLabels(DetectionDataset):
     """A pseudo-label dataset: targets also carry ``object_keys`` (a dataset-wide index of (session, u); -1
     where unknown) and ``soft`` (λ̄ in torchvision's order, [N, 7]); images know their ``session``."""
 
-    def __init__(self, root: Path, shuffle_seed: int | None = None):
+    def __init__(self, root: Path, shuffle_seed: int | None = None, min_support: float = 0.0):
         super().__init__(root)
         if shuffle_seed is not None:
             shuffle_classes(self.anns, shuffle_seed)
         self.session_of: dict[int, str] = {}
         for image_id, im in self.images.items():
             self.session_of[image_id] = str(im.get("session", im.get("seed", "")))
+        self.support: dict[tuple[str, int], float] = {}
+        """Per object (session, u), share of its labelled frames a detection confirms (``min_support``)."""
+        if min_support > 0:
+            path = self.root / "detections.json"
+            if not path.exists():
+                raise SystemExit(
+                    f"--min-support {min_support:g}: {path} missing (lookaround reconcile writes it)"
+                )
+            self.support = detection_support(self.anns, self.session_of, json.loads(path.read_text()))
+            for image_id, anns in self.anns.items():
+                session = self.session_of[image_id]
+                anns[:] = [a for a in anns if self.support[(session, _object_id(a))] >= min_support]
         keys: dict[tuple[str, int], int] = {}
         for image_id, anns in self.anns.items():
             for a in anns:
-                u = a.get("object_id", a.get("instance_id", -1))
-                if u is not None and u >= 0:
-                    keys.setdefault((self.session_of[image_id], int(u)), len(keys))
+                if (u := _object_id(a)) >= 0:
+                    keys.setdefault((self.session_of[image_id], u), len(keys))
         self.keys = keys
 
     def __getitem__(self, index: int):
@@ -162,8 +179,7 @@ class PseudoLabels(DetectionDataset):
         session = self.session_of[image_id]
         object_keys, soft = [], []
         for a in anns:
-            u = a.get("object_id", a.get("instance_id", -1))
-            object_keys.append(self.keys.get((session, int(u)), -1) if u is not None else -1)
+            object_keys.append(self.keys.get((session, _object_id(a)), -1))
             scores = a.get("mean_class_scores")
             if scores is None:
                 scores = [0.0] * NUM_SCORES
@@ -177,6 +193,36 @@ class PseudoLabels(DetectionDataset):
         target["object_keys"] = torch.tensor(object_keys, dtype=torch.int64)
         target["soft"] = from_map_order(torch.tensor(soft, dtype=torch.float32).reshape(-1, NUM_SCORES))
         return image, target
+
+
+def _object_id(a: dict) -> int:
+    u = a.get("object_id", a.get("instance_id", -1))
+    return -1 if u is None else int(u)
+
+
+def detection_support(
+    anns: dict[int, list[dict]], session_of: dict[int, str], detections: list[dict], iou: float = 0.5
+) -> dict[tuple[str, int], float]:
+    """Per object (session, u) of the labels ``anns``, the share of the frames it is labelled in where one
+    of the frame's ``detections`` (COCO results: ``image_id``, ``bbox``) overlaps its label box at ``iou``."""
+    by_image: dict[int, list[list[float]]] = {}
+    for d in detections:
+        by_image.setdefault(d["image_id"], []).append(d["bbox"])
+    seen: dict[tuple[str, int], list[int]] = {}
+    for image_id, labels in anns.items():
+        frame = by_image.get(image_id)
+        if labels and frame:
+            overlap = box_iou(_xyxy([a["bbox"] for a in labels]), _xyxy(frame)).max(dim=1).values
+        for k, a in enumerate(labels):
+            hits = seen.setdefault((session_of[image_id], _object_id(a)), [0, 0])
+            hits[0] += int(bool(frame) and overlap[k] >= iou)
+            hits[1] += 1
+    return {key: hit / n for key, (hit, n) in seen.items()}
+
+
+def _xyxy(boxes: list[list[float]]) -> torch.Tensor:
+    b = torch.tensor(boxes, dtype=torch.float64).reshape(-1, 4)
+    return torch.cat([b[:, :2], b[:, :2] + b[:, 2:]], dim=1)
 
 
 def shuffle_classes(anns: dict[int, list[dict]], seed: int) -> None:
@@ -362,7 +408,10 @@ def finetune(args: Args) -> Path | None:
         labels_root = out / "self-training-labels"
         if not (labels_root / "annotations.json").exists():
             labels_root = self_training_labels(model, Path(args.labels), out, args.self_training_threshold)
-    dataset = PseudoLabels(labels_root, args.seed if args.shuffle_labels else None)
+    map_labels = args.method in ("ours", "seal")
+    dataset = PseudoLabels(
+        labels_root, args.seed if args.shuffle_labels else None, args.min_support if map_labels else 0.0
+    )
     if not len(dataset):
         raise SystemExit(f"{labels_root}: no images to fine-tune on")
     projector = (
@@ -400,6 +449,12 @@ def finetune(args: Args) -> Path | None:
         f"finetune {args.method}: {len(dataset)} images, {len(dataset.keys)} objects from {labels_root}; "
         f"{total_steps} steps of <= {args.batch_size} ({args.epochs:g} epochs); "
         f"{'backbone trained' if args.train_backbone else 'backbone frozen'}"
+        + (
+            f"; {len(dataset.support) - len(dataset.keys)} of {len(dataset.support)} objects dropped, "
+            f"confirmed by a detection in under {args.min_support:g} of their frames"
+            if dataset.support
+            else ""
+        )
         + ("; CLASSES SHUFFLED (a control)" if args.shuffle_labels else ""),
         flush=True,
     )
@@ -495,6 +550,7 @@ def finetune(args: Args) -> Path | None:
                 if args.method == "ours"
                 else {}
             ),
+            "min_support": args.min_support if map_labels else 0.0,
             "steps": step,
             "epochs": args.epochs,
             "seed": args.seed,

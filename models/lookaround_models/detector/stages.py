@@ -73,6 +73,7 @@ FINETUNE_REFERENCE = {
     "train_backbone": True,
     "flip": True,
     "shuffle_labels": False,
+    "min_support": 0.0,
 }
 #: The reference's fields only ``--method ours`` reads.
 OURS_ONLY = (
@@ -144,6 +145,7 @@ def finetune_params(
         for k in FINETUNE_REFERENCE
         if (base == "ours" or k not in OURS_ONLY)
         and (base == "self-training" or k != "self_training_threshold")
+        and (method in ("ours", "seal", *LOSS_VARIANTS) or k != "min_support")  # map labels only
         and k not in variant  # the variant sets it whatever the flags say
         and not any(k in gated and run[gate] == 0 for gate, gated in GATED.items())
     ]
