@@ -461,12 +461,26 @@ def run_label(p: dict, out: Path) -> dict:
     for name, doc in (("pseudo", pseudo), ("truth", truth)):
         _link_images(out / name, reconciled / "images")
         (out / name / "annotations.json").write_text(json.dumps(doc))
+    _pseudo_detections(out)
     return {
         "keyframes": len(images),
         "frames": len(kept),
         "pseudo_labels": len(pseudo["annotations"]),
         "truth_labels": sum(1 for a in truth["annotations"] if not a["iscrowd"]),
     }
+
+
+def _pseudo_detections(label_dir: Path) -> None:
+    """``pseudo/detections.json``: the raw detections of the pseudo-labels' frames (``--min-support`` reads
+    them); written by the label stage, and here for a label stage cached before it did."""
+    path = label_dir / "pseudo" / "detections.json"
+    if path.exists():
+        return
+    ids = {im["id"] for im in json.loads((label_dir / "pseudo" / "annotations.json").read_text())["images"]}
+    detections = json.loads((label_dir / "reconciled" / "detections.json").read_text())
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps([d for d in detections if d["image_id"] in ids]))
+    os.replace(tmp, path)
 
 
 def run_finetune(p: dict, out: Path) -> dict:
@@ -477,6 +491,8 @@ def run_finetune(p: dict, out: Path) -> dict:
     base, variant = _base_method(method)
     flags = {**FINETUNE_REFERENCE, **p["flags"], **variant}
     labels = Path(p["_label_dir"]) / ("truth" if method == "ground-truth" else "pseudo")
+    if flags["min_support"] > 0:
+        _pseudo_detections(Path(p["_label_dir"]))
     args = FinetuneArgs(
         weights=p["_weights"],
         labels=str(labels),
