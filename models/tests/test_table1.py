@@ -171,13 +171,20 @@ def test_the_ci_grid_has_the_tables_shape_and_resumes_a_lost_cell_on_ray(tmp_pat
 
 
 RUNNER_SCRIPT = """
-import os, sys, time
+import os, signal, sys, time
 from pathlib import Path
 from lookaround_models.detector import stages
 
 def nap(p, out):
+    # As a fine-tune does: SIGTERM ends the nap cleanly and the task returns.
+    stop = []
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     Path(p["pids"], str(os.getpid())).touch()
-    time.sleep(p["seconds"])
+    for _ in range(10 * p["seconds"]):
+        if stop:
+            break
+        time.sleep(0.1)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     return {}
 
 stages.STAGES["nap"] = nap  # also in the spawned workers, which import this file as __mp_main__
@@ -199,7 +206,8 @@ def _alive(pid: int) -> bool:
 
 def test_a_stopped_grid_stops_its_pool_workers(tmp_path):
     # The grid's process killed alone (SIGTERM, as systemd or a shell's kill sends it): its two spawn
-    # workers, each in a task that would nap 300 s, go with it, and the four queued tasks never start.
+    # workers, each in a task that would nap 300 s but stops cleanly on SIGTERM as a fine-tune does, go with
+    # it, and the four queued tasks never start.
     script, pids = tmp_path / "grid.py", tmp_path / "pids"
     script.write_text(RUNNER_SCRIPT)
     pids.mkdir()

@@ -256,18 +256,30 @@ def _worker_start(parent: int) -> None:
     them to run the tasks already queued to them."""
     global _GRID_PROCESS
     _GRID_PROCESS = parent
-    with contextlib.suppress(OSError, AttributeError):  # elsewhere than Linux: ``_pool_execute`` still checks
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-    if os.getppid() != parent:  # died before the signal was armed
+    # The signal is armed for the death of the thread that spawned this worker: ``Runner.map`` on the main
+    # thread (ProcessPoolExecutor starts spawn workers in ``submit``; its manager thread would start some only
+    # for ``max_tasks_per_child``, which the Runner does not set). Elsewhere than Linux ``_pool_execute``
+    # still checks.
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM) != 0:
+            print(f"prctl(PR_SET_PDEATHSIG) failed: errno {ctypes.get_errno()}", file=sys.stderr)
+    _exit_if_orphaned()  # the grid died before the signal was armed
+
+
+def _exit_if_orphaned() -> None:
+    if _GRID_PROCESS is not None and os.getppid() != _GRID_PROCESS:
         os._exit(1)
 
 
 def _pool_execute(task: Task) -> dict:
-    """``execute_or_error`` in a pool worker, unless the grid's process is gone (the task was queued before
-    it stopped: nobody is left to read its result)."""
-    if _GRID_PROCESS is not None and os.getppid() != _GRID_PROCESS:
-        os._exit(1)
-    return execute_or_error(task)
+    """``execute_or_error`` in a pool worker, unless the grid's process is gone: before the task (queued
+    before the grid stopped: nobody is left to read its result) and after it (a fine-tune stops cleanly on
+    the parent-death signal and returns; the worker would then wait for a task forever)."""
+    _exit_if_orphaned()
+    result = execute_or_error(task)
+    _exit_if_orphaned()
+    return result
 
 
 class Runner:
@@ -478,7 +490,7 @@ def _pseudo_detections(label_dir: Path) -> None:
         return
     ids = {im["id"] for im in json.loads((label_dir / "pseudo" / "annotations.json").read_text())["images"]}
     detections = json.loads((label_dir / "reconciled" / "detections.json").read_text())
-    tmp = path.with_suffix(".tmp")
+    tmp = path.with_name(f"detections.{os.getpid()}.tmp")  # two cells of one label stage may write it at once
     tmp.write_text(json.dumps([d for d in detections if d["image_id"] in ids]))
     os.replace(tmp, path)
 
