@@ -9,16 +9,18 @@ finds more disagreement than frontier's own, there is nothing for a policy to le
 At every decision it tries each candidate goal, the centres of a ``--grid`` x ``--grid`` tiling of the policy
 window and the frontier goal the daemon would choose, by playing the episode again from its reset with the
 decisions taken so far and then that candidate (the simulator, the synthetic detector and the goal loop are
-deterministic for a scene and episode seed: checked on every replay), and keeps the candidate that gathered
-the most total disagreement (Eq. 1, the entropy of the mean softmax summed over the map's objects) per
-simulator step. It is greedy (one decision ahead) and knows the future, so it is neither a policy nor a strict
-upper bound, but a goal it finds is one a policy could have chosen from the same window.
+deterministic for a scene and episode seed: every replayed decision must reproduce its steps, pose,
+explored area, objects and total), and keeps the candidate that gathered the most total disagreement (Eq. 1,
+the entropy of the mean softmax summed over the map's objects) per simulator step; a goal that could not be
+planned to is never kept. It is greedy (one decision ahead) and knows the future, so it is neither a policy
+nor a strict upper bound, but a goal it finds is one a policy could have chosen from the same window.
 
 Beside it, the same episodes driven by ``--policies`` (``lookaround-eval-policies``'s code: the daemon's own
 goal sources and ONNX runner). Written: per decision whether the oracle's goal was frontier's and how much
-more it gathered than frontier's; across each decision's candidates, how the disagreement they gather follows
-the floor they add (Spearman's rank correlation, the share of decisions whose best candidate for disagreement
-is also the best for new area). Each episode is cached as JSON under ``--out-dir`` (a stopped run resumes).
+more it gathered than frontier's goal of the same decision; across each decision's candidates, how the
+disagreement they gather follows the floor they add (Spearman's rank correlation, the share of decisions
+whose best candidate for disagreement is also the best for new area). Each episode is cached as JSON under
+``--out-dir`` (a stopped run resumes).
 """
 
 import hashlib
@@ -40,7 +42,17 @@ from lookaround_models.gym_env import ROOT, GymError, GymProcess, find_binary
 FRONTIER = "A"
 """A candidate that is the child's own frontier goal (``lookaround gym --policy frontier``'s ``A`` step)."""
 REPLAY_TOLERANCE = 1e-9
-"""Largest difference in total disagreement a replayed decision may show against its first play."""
+"""Largest difference a replayed decision may show against its first play in any of ``REPLAYED``."""
+REPLAYED = ("sim_steps", "pose", "explored_m2", "total_disagreement", "objects")
+"""What a replayed decision must reproduce (the child's info after it)."""
+
+
+def _drift(a, b) -> float:
+    if isinstance(a, list):
+        return max((abs(x - y) for x, y in zip(a, b, strict=True)), default=0.0)
+    return abs(a - b)
+
+
 BOOTSTRAP_RESAMPLES = 4000
 
 
@@ -116,13 +128,14 @@ class Replayer:
         ``goal``: whether the episode ended, the info before ``goal`` and the info after it."""
         self.child.send_reset(TEST_FIRST_SEED + scene, seed)
         _, _, _, before = self.child.recv()
-        for step in history:
+        for k, step in enumerate(history):
             _, done, before = self.decide(step["goal"])
-            drift = abs(before["total_disagreement"] - step["total_disagreement"])
-            if done or drift > REPLAY_TOLERANCE:
+            differs = [f for f in REPLAYED if _drift(before[f], step[f]) > REPLAY_TOLERANCE]
+            if done or differs:
                 raise GymError(
-                    f"scene {scene} seed {seed}: decision {len(history)} replayed differently "
-                    f"(done {done}, total disagreement off by {drift:.3g}): the episode is not deterministic"
+                    f"scene {scene} seed {seed}: decision {k} replayed differently (done {done}; "
+                    + ", ".join(f"{f} {before[f]} against {step[f]}" for f in differs)
+                    + "): the episode is not deterministic"
                 )
         done, after = self.decide(goal)[1:]
         return done, before, after
@@ -147,12 +160,16 @@ def oracle_episode(replayer: Replayer, scene: int, seed: int, goals: list) -> di
                     "steps": steps,
                     "rate": gain / max(steps, 1),
                     "explored_gain_m2": after["explored_m2"] - before["explored_m2"],
+                    "plan_error": after["plan_error"],
                     "done": done,
                     "after": after,
                 }
             )
-        best = max(tried, key=lambda t: t["rate"])  # the first of equals: frontier's
-        history.append({"goal": best["goal"], "total_disagreement": best["after"]["total_disagreement"]})
+        # A goal that could not be planned to ends its decision after one step (the robot still on the last
+        # path): not a choice. The first of equals is frontier's.
+        planned = [t for t in tried if t["plan_error"] is None] or tried[:1]
+        best = max(planned, key=lambda t: t["rate"])
+        history.append({"goal": best["goal"], **{f: best["after"][f] for f in REPLAYED}})
         history[-1]["candidates"] = [{k: v for k, v in t.items() if k != "after"} for t in tried]
         if best["done"]:
             return {"scene": scene, "seed": seed, **episode_metrics(best["after"]), "decisions": history}
@@ -219,7 +236,11 @@ def run_policies(args: Args, binary: Path, cache: Path) -> dict[str, list[dict]]
     )
     out = {}
     for name in args.policies.split(","):
-        path = cache / f"policy-{name}-steps{args.steps}-{args.scenes}x{args.seeds}.json"
+        model = Path(args.policies_dir) / f"{name}.onnx"
+        if by_name[name].source == "onnx" and not model.exists():
+            raise SystemExit(f"oracle: policy {name}: no {model}")
+        tag = hashlib.sha256(model.read_bytes()).hexdigest()[:12] if by_name[name].source == "onnx" else "own"
+        path = cache / f"policy-{name}-{tag}-steps{args.steps}-{args.scenes}x{args.seeds}.json"
         if not path.exists():
             result = run_policy(by_name[name], eval_args, binary)
             if "missing" in result:
@@ -277,7 +298,9 @@ def decision_stats(episodes: list[dict]) -> dict:
     """What the oracle's decisions say about the goals on offer."""
     decisions = [d for e in episodes for d in e["decisions"]]
     chose_frontier = sum(d["goal"] == FRONTIER for d in decisions)
-    over_frontier = [max(c["gain"] for c in d["candidates"]) - d["candidates"][0]["gain"] for d in decisions]
+    chosen = [next(c for c in d["candidates"] if c["goal"] == d["goal"]) for d in decisions]
+    over_frontier = [c["gain"] - d["candidates"][0]["gain"] for c, d in zip(chosen, decisions, strict=True)]
+    rate_over = [c["rate"] - d["candidates"][0]["rate"] for c, d in zip(chosen, decisions, strict=True)]
     rhos = [
         r
         for d in decisions
@@ -288,20 +311,26 @@ def decision_stats(episodes: list[dict]) -> dict:
         )
         is not None
     ]
+    varying = [d for d in decisions if len({c["gain"] for c in d["candidates"]}) > 1]
     same_best = sum(
         max(d["candidates"], key=lambda c: c["gain"])
         is max(d["candidates"], key=lambda c: c["explored_gain_m2"])
-        for d in decisions
+        for d in varying
     )
+    failed = sum(c["plan_error"] is not None for d in decisions for c in d["candidates"])
     nothing = sum(max(c["gain"] for c in d["candidates"]) <= 1e-9 for d in decisions)
     return {
         "decisions": len(decisions),
         "chose_frontier": chose_frontier,
-        "best_over_frontier": statistics.fmean(over_frontier),
+        "chosen_over_frontier": statistics.fmean(over_frontier),
+        "chosen_rate_over_frontier": statistics.fmean(rate_over),
         "spearman_mean": statistics.fmean(rhos) if rhos else None,
         "spearman_n": len(rhos),
+        "varying": len(varying),
         "same_best": same_best,
         "no_gain": nothing,
+        "candidates": sum(len(d["candidates"]) for d in decisions),
+        "failed_plans": failed,
     }
 
 
@@ -361,13 +390,15 @@ def write_report(args: Args, argv: list[str], oracle: list[dict], runs: dict, se
         "",
         f"- Decisions: {s['decisions']}; the oracle kept frontier's goal in {s['chose_frontier']} "
         f"({100 * s['chose_frontier'] / s['decisions']:.0f} %).",
-        f"- The best candidate gathered {s['best_over_frontier']:+.2f} more total disagreement than "
-        "frontier's goal, per decision on average.",
+        f"- The goal the oracle kept gathered {s['chosen_over_frontier']:+.2f} more total disagreement than "
+        f"frontier's goal of the same decision on average ({s['chosen_rate_over_frontier']:+.3f} per step).",
+        f"- Candidates that could not be planned to (never kept): {s['failed_plans']} of {s['candidates']}.",
         f"- No candidate gathered any disagreement in {s['no_gain']} decisions "
         f"({100 * s['no_gain'] / s['decisions']:.0f} %).",
         f"- Across a decision's candidates, disagreement gathered and floor added: Spearman {rho} on average "
         f"({s['spearman_n']} decisions with both varying); the best candidate for disagreement is also the "
-        f"best for new floor in {s['same_best']} ({100 * s['same_best'] / s['decisions']:.0f} %).",
+        f"best for new floor in {s['same_best']} of the {s['varying']} decisions whose candidates differ "
+        f"({100 * s['same_best'] / max(s['varying'], 1):.0f} %).",
     ]
     return "\n".join(lines) + "\n"
 

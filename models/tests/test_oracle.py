@@ -8,7 +8,7 @@ import sys
 
 import pytest
 from lookaround_models.gym_env import GymError
-from lookaround_models.oracle import FRONTIER, Args, Replayer, candidates
+from lookaround_models.oracle import FRONTIER, REPLAYED, Args, Replayer, candidates
 
 
 def test_oracle_episode_and_page(tmp_path, lookaround_bin, small_config):
@@ -30,7 +30,8 @@ def test_oracle_episode_and_page(tmp_path, lookaround_bin, small_config):
         assert [
             c["goal"] if c["goal"] == FRONTIER else tuple(c["goal"]) for c in d["candidates"]
         ] == candidates(2)
-        best = max(d["candidates"], key=lambda c: c["rate"])
+        planned = [c for c in d["candidates"] if c["plan_error"] is None]
+        best = max(planned, key=lambda c: c["rate"])
         assert d["goal"] == best["goal"], d
     # Until the oracle first leaves frontier's goal, it drives frontier's episode: if that is every decision,
     # the two episodes end alike.
@@ -59,11 +60,12 @@ def test_oracle_episode_and_page(tmp_path, lookaround_bin, small_config):
         first = decisions[0]["candidates"][0]
         assert first["goal"] == FRONTIER
         done, _, after = replayer.play(0, 0, [], FRONTIER)
-        recorded = [{"goal": FRONTIER, "total_disagreement": after["total_disagreement"]}]
+        recorded = [{"goal": FRONTIER, **{f: after[f] for f in REPLAYED}}]
         if not done:
             replayer.play(0, 0, recorded, FRONTIER)  # replays as recorded
-        recorded[0]["total_disagreement"] += 1.0
-        with pytest.raises(GymError, match="replayed differently"):
-            replayer.play(0, 0, recorded, FRONTIER)
+        for field, wrong in (("total_disagreement", after["total_disagreement"] + 1.0), ("pose", [0.0] * 3)):
+            changed = [{**recorded[0], field: wrong}]
+            with pytest.raises(GymError, match=f"decision 0 replayed differently.*{field}"):
+                replayer.play(0, 0, changed, FRONTIER)
     finally:
         replayer.close()
