@@ -548,13 +548,9 @@ def figure(results: dict, args: Args, path: Path) -> None:
     img.save(path)
 
 
-def table1(args: Args) -> dict:
-    t0 = time.monotonic()
-    results = grid(args)
-    out = Path(args.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+def _commit() -> str:
     try:
-        commit = subprocess.run(
+        return subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"],
             capture_output=True,
             text=True,
@@ -562,7 +558,17 @@ def table1(args: Args) -> dict:
             check=True,
         ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
-        commit = "unknown"
+        return "unknown"
+
+
+def table1(args: Args) -> dict:
+    t0 = time.monotonic()
+    commit = _commit()  # the code the stages run (imported now), not HEAD when they end
+    results = grid(args)
+    out = Path(args.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if (now := _commit()) != commit:
+        commit = f"{commit} (HEAD {now} at the end)"
     wall_s = time.monotonic() - t0
     with open(out / "runs.jsonl", "a") as f:  # every run of this grid: the wall time it took to complete
         row = {"ended": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "wall_s": round(wall_s, 1)}

@@ -274,3 +274,30 @@ def test_min_support_drops_the_objects_the_frames_detections_rarely_confirm(setu
     # The fine-tune reads it for map labels and says what it dropped.
     path = finetune.finetune(args_for(tmp_path, own, weights, "seal", min_support=0.5))
     assert load_weights(path)[2]["min_support"] == 0.5
+
+
+def test_label_quality_pools_what_min_support_keeps(setup, tmp_path):
+    # A label stage whose map labels are the truth itself: every label pairs (precision and recall 1); with
+    # --min-support 0.5 only home_a's object 7 (4 of the 16 true objects) is kept, all of it right.
+    from lookaround_models.detector.label_quality import pooled
+
+    _, labels, _ = setup
+    stage = tmp_path / "stage"
+    for name in ("pseudo", "truth", "reconciled"):
+        (stage / name).mkdir(parents=True)
+        (stage / name / "images").symlink_to(labels / "images")
+        (stage / name / "annotations.json").symlink_to(labels / "annotations.json")
+    boxes = {
+        (a["image_id"], a["object_id"]): a["bbox"]
+        for a in json.loads((labels / "annotations.json").read_text())["annotations"]
+    }
+    detections = [
+        {"image_id": i, "bbox": boxes[(i, 7)], "score": 0.9, "category_id": 0} for i in (0, 1, 2, 3)
+    ]
+    (stage / "reconciled" / "detections.json").write_text(json.dumps(detections))
+    every = pooled([stage], 0.0)
+    assert (every["labels"], every["truth"], every["pairs"]) == (16, 16, 16)
+    assert every["precision"] == every["recall"] == every["class_accuracy"] == 1.0
+    kept = pooled([stage], 0.5)  # writes pseudo/detections.json from reconciled/ as the label stage would
+    assert (kept["labels"], kept["pairs"], kept["recall"]) == (4, 4, 0.25)
+    assert json.loads((stage / "pseudo" / "detections.json").read_text()) == detections
