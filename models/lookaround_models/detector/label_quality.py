@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 
 from lookaround_models.detector.finetune import PseudoLabels
-from lookaround_models.detector.stages import _pseudo_detections, label_quality
+from lookaround_models.detector.stages import pseudo_detections, label_quality
 
 
 def pooled(label_dirs: list[Path], min_support: float) -> dict:
@@ -22,7 +22,7 @@ def pooled(label_dirs: list[Path], min_support: float) -> dict:
     total = {"labels": 0, "truth": 0, "pairs": 0, "same_class": 0, "images": 0}
     for d in label_dirs:
         if min_support > 0:
-            _pseudo_detections(d)
+            pseudo_detections(d)
         truth = json.loads((d / "truth" / "annotations.json").read_text())
         kept = PseudoLabels(d / "pseudo", min_support=min_support)
         labels = {"annotations": [a for i in kept.ids for a in kept.anns[i]]}

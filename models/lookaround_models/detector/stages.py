@@ -473,7 +473,7 @@ def run_label(p: dict, out: Path) -> dict:
     for name, doc in (("pseudo", pseudo), ("truth", truth)):
         _link_images(out / name, reconciled / "images")
         (out / name / "annotations.json").write_text(json.dumps(doc))
-    _pseudo_detections(out)
+    pseudo_detections(out)
     return {
         "keyframes": len(images),
         "frames": len(kept),
@@ -482,7 +482,7 @@ def run_label(p: dict, out: Path) -> dict:
     }
 
 
-def _pseudo_detections(label_dir: Path) -> None:
+def pseudo_detections(label_dir: Path) -> None:
     """``pseudo/detections.json``: the raw detections of the pseudo-labels' frames (``--min-support`` reads
     them); written by the label stage, and here for a label stage cached before it did."""
     path = label_dir / "pseudo" / "detections.json"
@@ -504,7 +504,7 @@ def run_finetune(p: dict, out: Path) -> dict:
     flags = {**FINETUNE_REFERENCE, **p["flags"], **variant}
     labels = Path(p["_label_dir"]) / ("truth" if method == "ground-truth" else "pseudo")
     if flags["min_support"] > 0:
-        _pseudo_detections(Path(p["_label_dir"]))
+        pseudo_detections(Path(p["_label_dir"]))
     args = FinetuneArgs(
         weights=p["_weights"],
         labels=str(labels),
