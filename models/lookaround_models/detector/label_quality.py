@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 
 from lookaround_models.detector.finetune import PseudoLabels
-from lookaround_models.detector.stages import pseudo_detections, label_quality
+from lookaround_models.detector.stages import label_quality, pseudo_detections
 
 
 def pooled(label_dirs: list[Path], min_support: float) -> dict:
