@@ -54,6 +54,8 @@ def _drift(a, b) -> float:
 
 
 BOOTSTRAP_RESAMPLES = 4000
+TRANSFER_SEED = 1000
+"""Offset of the episode seeds under which the oracle's goals are played again (``transfer``)."""
 
 
 @dataclass
@@ -173,6 +175,44 @@ def oracle_episode(replayer: Replayer, scene: int, seed: int, goals: list) -> di
         history[-1]["candidates"] = [{k: v for k, v in t.items() if k != "after"} for t in tried]
         if best["done"]:
             return {"scene": scene, "seed": seed, **episode_metrics(best["after"]), "decisions": history}
+
+
+def transfer(args: Args, binary: Path, oracle: list[dict], cache: Path) -> dict[str, list[dict]]:
+    """The oracle's goals where it could not have known the detector's errors: each episode's decisions played
+    again with episode seed ``seed + TRANSFER_SEED`` (the same scene and goals, other seeded errors of the
+    synthetic detector), beside frontier's episode under that seed. Keys ``oracle-goals`` and ``frontier``,
+    episodes named by their original seed so that they pair; ``path_same`` says whether the robot took the
+    same path (the errors do not steer it: the map's free space comes from depth)."""
+    path = cache / f"transfer-grid{args.grid}-steps{args.steps}-{args.scenes}x{args.seeds}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    replayer = Replayer(args, binary)
+    out: dict[str, list[dict]] = {"oracle-goals": [], "frontier": []}
+    try:
+        for e in oracle:
+            seed = e["seed"] + TRANSFER_SEED
+            for name, goals in (("oracle-goals", [d["goal"] for d in e["decisions"]]), ("frontier", None)):
+                replayer.child.send_reset(TEST_FIRST_SEED + e["scene"], seed)
+                replayer.child.recv()
+                done, k, same = False, 0, True
+                while not done:
+                    goal = FRONTIER if goals is None else goals[k]
+                    goal = tuple(goal) if isinstance(goal, list) else goal
+                    _, done, info = replayer.decide(goal)
+                    if goals is not None:
+                        same &= _drift(info["pose"], e["decisions"][k]["pose"]) <= 1e-6
+                    k += 1
+                    if goals is not None and k == len(goals) and not done:
+                        same = False
+                        break
+                row = {"scene": e["scene"], "seed": e["seed"], **episode_metrics(info)} if done else None
+                if row is not None:
+                    row["path_same"] = same if goals is not None else None
+                    out[name].append(row)
+    finally:
+        replayer.close()
+    path.write_text(json.dumps(out))
+    return out
 
 
 def run_oracle(args: Args, binary: Path, cache: Path) -> list[dict]:
@@ -334,7 +374,9 @@ def decision_stats(episodes: list[dict]) -> dict:
     }
 
 
-def write_report(args: Args, argv: list[str], oracle: list[dict], runs: dict, seconds: float) -> str:
+def write_report(
+    args: Args, argv: list[str], oracle: list[dict], runs: dict, moved: dict, seconds: float
+) -> str:
     commit = subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True
     ).stdout.strip()
@@ -400,6 +442,36 @@ def write_report(args: Args, argv: list[str], oracle: list[dict], runs: dict, se
         f"best for new floor in {s['same_best']} of the {s['varying']} decisions whose candidates differ "
         f"({100 * s['same_best'] / max(s['varying'], 1):.0f} %).",
     ]
+    og, fr = moved["oracle-goals"], moved["frontier"]
+    both = {(e["scene"], e["seed"]) for e in og} & {(e["scene"], e["seed"]) for e in fr}
+    og = [e for e in og if (e["scene"], e["seed"]) in both]
+    fr = [e for e in fr if (e["scene"], e["seed"]) in both]
+    if og:
+        d = paired(og, fr, "disagreement")
+        knew = paired([e for e in oracle if (e["scene"], e["seed"]) in both], og, "disagreement")
+        same = sum(bool(e["path_same"]) for e in og)
+        lines += [
+            "",
+            "## The oracle's goals under other detector errors",
+            "",
+            "The oracle knows the errors the synthetic detector will make (they are seeded). Each episode's "
+            f"goals played again with episode seed + {TRANSFER_SEED} (the same scene and goals, other "
+            f"errors), beside frontier under that seed ({len(og)} episodes; the robot took the oracle's path "
+            f"in {same}):",
+            "",
+            "| goals | total disagreement | explored (m²) |",
+            "|---|---:|---:|",
+        ]
+        for name, episodes in (("the oracle's, other errors", og), ("frontier, other errors", fr)):
+            m = [mean_std([e[k] for e in episodes]) for k in ("disagreement", "explored_m2")]
+            lines.append(f"| {name} | {m[0][0]:.2f} ± {m[0][1]:.2f} | {m[1][0]:.2f} ± {m[1][1]:.2f} |")
+        lines += [
+            "",
+            f"- The oracle's goals - frontier, under the other errors: {d['mean']:+.2f} ± {d['spread']:.2f} "
+            f"[{d['low']:+.2f}, {d['high']:+.2f}] (paired by scene and seed).",
+            f"- What knowing the errors was worth (the oracle - its goals under other errors): "
+            f"{knew['mean']:+.2f} ± {knew['spread']:.2f} [{knew['low']:+.2f}, {knew['high']:+.2f}].",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -417,9 +489,10 @@ def main(argv: list[str] | None = None) -> None:
     )
     runs = run_policies(args, binary, cache)
     oracle = run_oracle(args, binary, cache)
+    moved = transfer(args, binary, oracle, cache)
     report = Path(args.report)
     report.parent.mkdir(parents=True, exist_ok=True)
-    report.write_text(write_report(args, argv, oracle, runs, time.monotonic() - started))
+    report.write_text(write_report(args, argv, oracle, runs, moved, time.monotonic() - started))
     (cache / "args.json").write_text(json.dumps(asdict(args)))
     print(f"oracle: wrote {report} in {time.monotonic() - started:.0f} s", flush=True)
 

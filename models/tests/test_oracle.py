@@ -46,6 +46,13 @@ def test_oracle_episode_and_page(tmp_path, lookaround_bin, small_config):
         == 40
     )
 
+    # Under other seeded detector errors the oracle's goals take the robot along the same path (the errors do
+    # not steer it), and frontier ran under the same seed beside it.
+    moved = json.loads(next(cache.glob("transfer-*.json")).read_text())
+    assert [e["path_same"] for e in moved["oracle-goals"]] == [True]
+    assert moved["oracle-goals"][0]["explored_m2"] == pytest.approx(episode["explored_m2"], abs=1e-9)
+    assert len(moved["frontier"]) == 1
+
     page = report.read_text()
     rows = re.findall(r"^\| (oracle|random|frontier) \| ([0-9.]+) ± ", page, re.M)
     assert [name for name, _ in rows] == ["oracle", "random", "frontier"], page
@@ -53,6 +60,7 @@ def test_oracle_episode_and_page(tmp_path, lookaround_bin, small_config):
         r"^\| oracle - frontier \| [+-][0-9.]+ ± [0-9.]+ \| \[[+-][0-9.]+, [+-][0-9.]+\] \|", page, re.M
     )
     assert f"Decisions: {len(decisions)};" in page
+    assert "the robot took the oracle's path in 1" in page
 
     # A replay that does not reproduce its recorded total is refused, not averaged in.
     replayer = Replayer(Args(config=str(small_config), steps=40), lookaround_bin)
