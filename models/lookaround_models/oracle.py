@@ -15,12 +15,14 @@ the entropy of the mean softmax summed over the map's objects) per simulator ste
 planned to is never kept. It is greedy (one decision ahead) and knows the future, so it is neither a policy
 nor a strict upper bound, but a goal it finds is one a policy could have chosen from the same window.
 
-Beside it, the same episodes driven by ``--policies`` (``lookaround-eval-policies``'s code: the daemon's own
-goal sources and ONNX runner). Written: per decision whether the oracle's goal was frontier's and how much
-more it gathered than frontier's goal of the same decision; across each decision's candidates, how the
-disagreement they gather follows the floor they add (Spearman's rank correlation, the share of decisions
-whose best candidate for disagreement is also the best for new area). Each episode is cached as JSON under
-``--out-dir`` (a stopped run resumes).
+Beside it, a reactive baseline that sees only what a policy sees (``h-greedy``: each decision to the window's
+most disagreeing cell, else frontier's goal), and the same episodes driven by ``--policies``
+(``lookaround-eval-policies``'s code: the daemon's own goal sources and ONNX runner). Written: per decision
+whether the oracle's goal was frontier's and how much more it gathered than frontier's goal of the same
+decision; across each decision's candidates, how the disagreement they gather follows the floor they add
+(Spearman's rank correlation, the share of decisions whose best candidate for disagreement is also the best
+for new area); the oracle's goals played again under other seeded detector errors (``transfer``). Each
+episode is cached as JSON under ``--out-dir`` (a stopped run resumes).
 """
 
 import hashlib
@@ -33,6 +35,8 @@ import threading
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+
+import numpy as np
 
 from lookaround_models.cli import dataclass_parser
 from lookaround_models.eval_policies import POLICIES, TEST_FIRST_SEED, episode_metrics, mean_std, run_policy
@@ -54,6 +58,8 @@ def _drift(a, b) -> float:
 
 
 BOOTSTRAP_RESAMPLES = 4000
+H_GREEDY_MIN_DISTANCE_M = 1.0
+"""The H-greedy baseline skips cells this close to the robot (it would stand still on the object it sees)."""
 TRANSFER_SEED = 1000
 """Offset of the episode seeds under which the oracle's goals are played again (``transfer``)."""
 
@@ -213,6 +219,51 @@ def transfer(args: Args, binary: Path, oracle: list[dict], cache: Path) -> dict[
         replayer.close()
     path.write_text(json.dumps(out))
     return out
+
+
+def h_greedy_goal(obs: dict, info: dict, min_distance_m: float = H_GREEDY_MIN_DISTANCE_M):
+    """The centre of the window's cell of largest H at least ``min_distance_m`` from the robot, as window
+    coordinates (u, v); frontier's goal where no such cell has any disagreement."""
+    h = obs["maps"][0]
+    k = h.shape[0]
+    side = info["window_side_m"]
+    centres = (np.arange(k) + 0.5) / k
+    x = info["window_min_xy_m"][0] + centres[None, :] * side - info["pose"][0]
+    y = info["window_min_xy_m"][1] + centres[:, None] * side - info["pose"][1]
+    h = np.where(np.hypot(x, y) >= min_distance_m, h, 0.0)
+    if h.max() <= 0:
+        return FRONTIER
+    r, c = np.unravel_index(np.argmax(h), h.shape)
+    return float(centres[c]), float(centres[r])
+
+
+def run_h_greedy(args: Args, binary: Path, cache: Path) -> list[dict]:
+    """A reactive baseline that sees what a policy sees (H so far) and not the future: every decision goes to
+    the window's most disagreeing cell (``h_greedy_goal``), else frontier's goal."""
+    path = cache / f"h-greedy-steps{args.steps}-{args.scenes}x{args.seeds}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    replayer = Replayer(args, binary)
+    episodes = []
+    try:
+        for scene in range(args.scenes):
+            for seed in range(args.seeds):
+                replayer.child.send_reset(TEST_FIRST_SEED + scene, seed)
+                obs, _, done, info = replayer.child.recv()
+                revisits = 0
+                while not done:
+                    goal = h_greedy_goal(obs, info)
+                    revisits += goal != FRONTIER
+                    if goal == FRONTIER:
+                        replayer.child.send_own_step()
+                    else:
+                        replayer.child.send_step(*goal)
+                    obs, _, done, info = replayer.child.recv()
+                episodes.append({"scene": scene, "seed": seed, **episode_metrics(info), "h_goals": revisits})
+    finally:
+        replayer.close()
+    path.write_text(json.dumps(episodes))
+    return episodes
 
 
 def run_oracle(args: Args, binary: Path, cache: Path) -> list[dict]:
@@ -405,6 +456,14 @@ def write_report(
             f"{statistics.fmean(e[k] for e in episodes):.1f}" for k in ("targets_seen", "views_per_object")
         ]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    if "h-greedy" in rows:
+        share = statistics.fmean(e["h_goals"] for e in rows["h-greedy"])
+        lines += [
+            "",
+            "h-greedy: a reactive baseline that sees what a policy sees and not the future; every decision "
+            f"goes to the window's cell of largest H at least {H_GREEDY_MIN_DISTANCE_M:g} m from the robot, "
+            f"else to frontier's goal ({share:.1f} decisions per episode went to an H cell).",
+        ]
     lines += [
         "",
         "## Paired margins (same scene and seed)",
@@ -488,6 +547,7 @@ def main(argv: list[str] | None = None) -> None:
         f"oracle: {args.scenes} scenes x {args.seeds} seeds, {len(candidates(args.grid))} goals", flush=True
     )
     runs = run_policies(args, binary, cache)
+    runs["h-greedy"] = run_h_greedy(args, binary, cache)
     oracle = run_oracle(args, binary, cache)
     moved = transfer(args, binary, oracle, cache)
     report = Path(args.report)

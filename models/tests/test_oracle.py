@@ -6,9 +6,10 @@ import re
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from lookaround_models.gym_env import GymError
-from lookaround_models.oracle import FRONTIER, REPLAYED, Args, Replayer, candidates
+from lookaround_models.oracle import FRONTIER, REPLAYED, Args, Replayer, candidates, h_greedy_goal
 
 
 def test_oracle_episode_and_page(tmp_path, lookaround_bin, small_config):
@@ -61,6 +62,7 @@ def test_oracle_episode_and_page(tmp_path, lookaround_bin, small_config):
     )
     assert f"Decisions: {len(decisions)};" in page
     assert "the robot took the oracle's path in 1" in page
+    assert re.search(r"^\| h-greedy \| [0-9.]+ ± ", page, re.M), page
 
     # A replay that does not reproduce its recorded total is refused, not averaged in.
     replayer = Replayer(Args(config=str(small_config), steps=40), lookaround_bin)
@@ -77,3 +79,15 @@ def test_oracle_episode_and_page(tmp_path, lookaround_bin, small_config):
                 replayer.play(0, 0, changed, FRONTIER)
     finally:
         replayer.close()
+
+
+def test_h_greedy_goes_to_the_most_disagreeing_cell_not_under_the_robot():
+    # A 4 x 4 window of 1 m cells with the robot at its centre (2, 2): the largest H is in the cell under the
+    # robot's feet (skipped, closer than 1 m), the next at row 3, column 0 (centre (0.5, 3.5): 2.1 m away).
+    h = np.zeros((4, 4), np.float32)
+    h[2, 1], h[3, 0], h[0, 3] = 9.0, 5.0, 4.0
+    obs = {"maps": np.stack([h, np.zeros_like(h)])}
+    info = {"window_min_xy_m": [0.0, 0.0], "window_side_m": 4.0, "pose": [2.0, 2.0, 0.0]}
+    assert h_greedy_goal(obs, info) == (0.125, 0.875)
+    assert h_greedy_goal(obs, info, min_distance_m=0.0) == (0.375, 0.625)
+    assert h_greedy_goal({"maps": np.zeros((2, 4, 4), np.float32)}, info) == FRONTIER
