@@ -49,19 +49,17 @@ REPLAY_TOLERANCE = 1e-9
 """Largest difference a replayed decision may show against its first play in any of ``REPLAYED``."""
 REPLAYED = ("sim_steps", "pose", "explored_m2", "total_disagreement", "objects")
 """What a replayed decision must reproduce (the child's info after it)."""
+BOOTSTRAP_RESAMPLES = 4000
+H_GREEDY_MIN_DISTANCE_M = 1.0
+"""The H-greedy baseline skips cells this close to the robot (it would stand still on the object it sees)."""
+TRANSFER_SEED = 1000
+"""Offset of the episode seeds under which the oracle's goals are played again (``transfer``)."""
 
 
 def _drift(a, b) -> float:
     if isinstance(a, list):
         return max((abs(x - y) for x, y in zip(a, b, strict=True)), default=0.0)
     return abs(a - b)
-
-
-BOOTSTRAP_RESAMPLES = 4000
-H_GREEDY_MIN_DISTANCE_M = 1.0
-"""The H-greedy baseline skips cells this close to the robot (it would stand still on the object it sees)."""
-TRANSFER_SEED = 1000
-"""Offset of the episode seeds under which the oracle's goals are played again (``transfer``)."""
 
 
 @dataclass
@@ -123,19 +121,25 @@ class Replayer:
             policy="frontier",
         )
 
-    def decide(self, goal) -> tuple[float, bool, dict]:
+    def reset(self, scene: int, seed: int) -> tuple[dict, dict]:
+        """A new episode in test scene ``scene`` with episode seed ``seed``: observation and info."""
+        self.child.send_reset(TEST_FIRST_SEED + scene, seed)
+        obs, _, _, info = self.child.recv()
+        return obs, info
+
+    def decide(self, goal) -> tuple[dict, bool, dict]:
+        """One decision to ``goal`` (window coordinates, or ``FRONTIER``): observation, done, info."""
         if goal == FRONTIER:
             self.child.send_own_step()
         else:
             self.child.send_step(*goal)
-        _, reward, done, info = self.child.recv()
-        return reward, done, info
+        obs, _, done, info = self.child.recv()
+        return obs, done, info
 
     def play(self, scene: int, seed: int, history: list[dict], goal) -> tuple[bool, dict, dict]:
         """The episode's reset, ``history``'s decisions (each checked against its recorded total), then
         ``goal``: whether the episode ended, the info before ``goal`` and the info after it."""
-        self.child.send_reset(TEST_FIRST_SEED + scene, seed)
-        _, _, _, before = self.child.recv()
+        _, before = self.reset(scene, seed)
         for k, step in enumerate(history):
             _, done, before = self.decide(step["goal"])
             differs = [f for f in REPLAYED if _drift(before[f], step[f]) > REPLAY_TOLERANCE]
@@ -145,7 +149,7 @@ class Replayer:
                     + ", ".join(f"{f} {before[f]} against {step[f]}" for f in differs)
                     + "): the episode is not deterministic"
                 )
-        done, after = self.decide(goal)[1:]
+        _, done, after = self.decide(goal)
         return done, before, after
 
     def close(self) -> None:
@@ -198,13 +202,10 @@ def transfer(args: Args, binary: Path, oracle: list[dict], cache: Path) -> dict[
         for e in oracle:
             seed = e["seed"] + TRANSFER_SEED
             for name, goals in (("oracle-goals", [d["goal"] for d in e["decisions"]]), ("frontier", None)):
-                replayer.child.send_reset(TEST_FIRST_SEED + e["scene"], seed)
-                replayer.child.recv()
+                replayer.reset(e["scene"], seed)
                 done, k, same = False, 0, True
                 while not done:
-                    goal = FRONTIER if goals is None else goals[k]
-                    goal = tuple(goal) if isinstance(goal, list) else goal
-                    _, done, info = replayer.decide(goal)
+                    _, done, info = replayer.decide(FRONTIER if goals is None else goals[k])
                     if goals is not None:
                         same &= _drift(info["pose"], e["decisions"][k]["pose"]) <= 1e-6
                     k += 1
@@ -248,17 +249,12 @@ def run_h_greedy(args: Args, binary: Path, cache: Path) -> list[dict]:
     try:
         for scene in range(args.scenes):
             for seed in range(args.seeds):
-                replayer.child.send_reset(TEST_FIRST_SEED + scene, seed)
-                obs, _, done, info = replayer.child.recv()
-                revisits = 0
+                obs, info = replayer.reset(scene, seed)
+                done, revisits = False, 0
                 while not done:
                     goal = h_greedy_goal(obs, info)
                     revisits += goal != FRONTIER
-                    if goal == FRONTIER:
-                        replayer.child.send_own_step()
-                    else:
-                        replayer.child.send_step(*goal)
-                    obs, _, done, info = replayer.child.recv()
+                    obs, done, info = replayer.decide(goal)
                 episodes.append({"scene": scene, "seed": seed, **episode_metrics(info), "h_goals": revisits})
     finally:
         replayer.close()

@@ -26,16 +26,8 @@ def pooled(label_dirs: list[Path], min_support: float) -> dict:
         truth = json.loads((d / "truth" / "annotations.json").read_text())
         kept = PseudoLabels(d / "pseudo", min_support=min_support)
         labels = {"annotations": [a for i in kept.ids for a in kept.anns[i]]}
-        q = label_quality(labels, truth)
-        n_images = len(truth["images"])
-        n_labels = round(q["labels_per_image"] * n_images)
-        n_truth = sum(1 for a in truth["annotations"] if not a["iscrowd"])
-        pairs = round(q["precision"] * n_labels) if n_labels else 0
-        total["labels"] += n_labels
-        total["truth"] += n_truth
-        total["pairs"] += pairs
-        total["same_class"] += round(q["class_accuracy"] * pairs) if pairs else 0
-        total["images"] += n_images
+        for k, n in label_quality(labels, truth)["counts"].items():
+            total[k] += n
     return {
         **total,
         "labels_per_image": total["labels"] / max(total["images"], 1),

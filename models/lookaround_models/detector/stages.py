@@ -618,7 +618,7 @@ def label_quality(labels: dict, truth: dict, iou: float = 0.5) -> dict:
     image, labels and non-crowd truth objects are paired one to one, greedily by mask IoU (largest first),
     a pair counting at IoU >= ``iou``; a label overlapping a crowd (ignored) truth object by ``iou`` is left
     out. Returns labels per image, precision and recall of the pairs, and the share of pairs of the same
-    class (the label's class is right where its mask is)."""
+    class (the label's class is right where its mask is), and the counts they are made of."""
     from faster_coco_eval.core import mask as mask_util
 
     by_image: dict[str, dict[int, list[dict]]] = {"l": {}, "t": {}}
@@ -649,4 +649,11 @@ def label_quality(labels: dict, truth: dict, iou: float = 0.5) -> dict:
         "precision": pairs / n_labels if n_labels else float("nan"),
         "recall": pairs / n_truth if n_truth else float("nan"),
         "class_accuracy": same_class / pairs if pairs else float("nan"),
+        "counts": {
+            "images": len(truth["images"]),
+            "labels": n_labels,
+            "truth": n_truth,
+            "pairs": pairs,
+            "same_class": same_class,
+        },
     }
