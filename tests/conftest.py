@@ -54,7 +54,17 @@ def lookaround_bin() -> Path:
     return path
 
 
+def _fresh_udpm_url() -> str:
+    return f"udpm://239.255.76.67:{next(_ports)}?ttl=0&recv_buf_size=8388608"
+
+
 @pytest.fixture
 def udpm_url() -> str:
     """A loopback multicast URL on a port no other test in this run uses, with a receive buffer for frames."""
-    return f"udpm://239.255.76.67:{next(_ports)}?ttl=0&recv_buf_size=8388608"
+    return _fresh_udpm_url()
+
+
+@pytest.fixture(scope="session")
+def udpm_urls():
+    """For module-scoped fixtures: a function returning a fresh URL as `udpm_url` does."""
+    return _fresh_udpm_url

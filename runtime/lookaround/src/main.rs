@@ -11,7 +11,8 @@ use std::process::ExitCode;
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 use commands::{
-    configuration, demo, mapping, queue_files, reconcile, replay, run, serve_gym, simulate, spying, types,
+    bridging, configuration, demo, mapping, queue_files, reconcile, replay, run, serve_gym, simulate, spying,
+    types,
 };
 
 /// The on-robot runtime of Look Around and Learn.
@@ -38,6 +39,8 @@ enum Command {
     Map(mapping::Args),
     /// Decode live traffic or a log: a table of channels, or one JSON object per message.
     Spy(spying::Args),
+    /// Our channels in Foxglove: a live WebSocket bridge, and MCAP files in Foxglove's well-known schemas.
+    Foxglove(bridging::Args),
     /// The frame queue: list sessions, verify files, export a session as PNG and JSON lines.
     Queue(queue_files::Args),
     /// Pseudo-labels of frame-queue sessions from their map snapshots, as a COCO dataset.
@@ -68,6 +71,7 @@ fn main() -> ExitCode {
         Command::Config(args) => configuration::run(&args),
         Command::Types(args) => types::run(&args),
         Command::Spy(args) => spying::run(&args),
+        Command::Foxglove(args) => bridging::run(&args),
         Command::Queue(args) => queue_files::run(&args),
         Command::Reconcile(args) => reconcile::run(&args),
         Command::Replay(args) => replay::run(&args),

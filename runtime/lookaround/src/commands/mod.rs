@@ -1,6 +1,7 @@
 //! One file per subcommand, each a shim: it parses its arguments, reads the configuration file and calls
 //! a library. Files are named for what the subcommand does, not after the crates they call.
 
+pub mod bridging;
 pub mod configuration;
 pub mod demo;
 pub mod mapping;

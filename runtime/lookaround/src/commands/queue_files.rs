@@ -2,7 +2,7 @@
 //! `list` shows sessions and files with their keyframe counts, sizes and time ranges; `verify` reads every
 //! file through, checks every chunk's CRC and decodes every message with our types; `export` writes one
 //! session's keyframes as PNG (colour RGB8, depth 16-bit in the camera's units) and JSON lines (poses,
-//! detections, map snapshots).
+//! detections, map snapshots), or with `--foxglove FILE` as one MCAP file in Foxglove's well-known schemas.
 
 use std::path::{Path, PathBuf};
 
@@ -46,7 +46,7 @@ enum QueueCommand {
         /// Files to verify (default: every file of the queue).
         files: Vec<PathBuf>,
     },
-    /// Write one session's keyframes as PNG and JSON lines into a directory.
+    /// Write one session's keyframes as PNG and JSON lines into a directory, or as an MCAP file for Foxglove.
     Export {
         #[command(flatten)]
         at: Where,
@@ -54,8 +54,12 @@ enum QueueCommand {
         #[arg(long, default_value = "latest")]
         session: String,
         /// Output directory (created; must be empty or absent).
+        #[arg(long, required_unless_present = "foxglove")]
+        out: Option<PathBuf>,
+        /// Write the session as one MCAP file in Foxglove's well-known schemas (images, poses, detections
+        /// over the image, the maps as grids, objects as boxes) instead of, or beside, --out. Must not exist.
         #[arg(long)]
-        out: PathBuf,
+        foxglove: Option<PathBuf>,
     },
 }
 
@@ -64,7 +68,21 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     match &args.command {
         QueueCommand::List { at, json } => list(at.resolve()?, *json),
         QueueCommand::Verify { at, files } => verify(at.resolve()?, files),
-        QueueCommand::Export { at, session, out } => export(at.resolve()?, session, out),
+        QueueCommand::Export {
+            at,
+            session,
+            out,
+            foxglove,
+        } => {
+            let at = at.resolve()?;
+            if let Some(out) = out {
+                export(at.clone(), session, out)?;
+            }
+            match foxglove {
+                Some(file) => export_foxglove(at, session, file),
+                None => Ok(()),
+            }
+        }
     }
 }
 
@@ -129,5 +147,45 @@ fn export((dir, limit): (PathBuf, usize), name: &str, out: &Path) -> anyhow::Res
         done.snapshots,
         out.display(),
     );
+    Ok(())
+}
+
+/// `queue export --foxglove`: every message of the session's files, in file order, through the Foxglove
+/// bridge into one MCAP file, each at its recorded log time.
+fn export_foxglove((dir, limit): (PathBuf, usize), name: &str, file: &Path) -> anyhow::Result<()> {
+    let session = recordings::find_session(&dir, name)?;
+    let started = std::time::Instant::now();
+    let ctx = lookaround_foxglove::foxglove::Context::new();
+    let mut bridge = lookaround_foxglove::Bridge::new(&ctx);
+    let writer = lookaround_foxglove::mcap_file(&ctx, file).map_err(|e| {
+        anyhow::anyhow!(
+            "cannot create --foxglove {} (it must not exist yet): {e}",
+            file.display()
+        )
+    })?;
+    let mut partly = Vec::new();
+    for path in &session.files {
+        let end = lookaround_queue::read_messages(path, limit, |m| {
+            bridge.feed(m.topic, m.log_time_ns, m.data);
+            Ok::<(), std::convert::Infallible>(())
+        })
+        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
+        let Ok(end) = end;
+        if let lookaround_queue::End::Stopped { reason } = end {
+            partly.push(format!("{}: {reason}", path.display()));
+        }
+    }
+    writer
+        .close()
+        .map_err(|e| anyhow::anyhow!("cannot finish --foxglove {}: {e}", file.display()))?;
+    println!(
+        "exported {} into {}: {}",
+        session.name,
+        file.display(),
+        super::bridging::summary(bridge.counts(), started.elapsed())
+    );
+    for line in partly {
+        println!("read in part (the messages before the damage are exported): {line}");
+    }
     Ok(())
 }

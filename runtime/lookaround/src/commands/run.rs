@@ -18,7 +18,7 @@ pub struct Args {
     /// Configuration file (every section but `[sim]` is used); defaults if absent.
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// LCM URL, overriding `[lcm] url`.
+    /// LCM URL, overriding `[lcm] url`; a plain path is a log, read as fast as it can be (`file://PATH?speed=0`).
     #[arg(long)]
     pub url: Option<String>,
     /// Policy, overriding `[daemon] policy`.
@@ -69,7 +69,7 @@ fn open(config: &Config, notifier: &mut Notifier) -> anyhow::Result<Daemon> {
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let mut config = Config::load_or_default(args.config.as_deref())?;
     if let Some(url) = &args.url {
-        config.lcm.url.clone_from(url);
+        config.lcm.url = super::lcm_url(url);
     }
     if let Some(policy) = args.policy {
         config.daemon.policy = policy;
