@@ -115,3 +115,67 @@ def test_spy_table_names_channels_types_and_rates(lookaround_bin, lcm_py_types, 
     junk_row = next(line for line in last_table.splitlines() if line.startswith("TABLE_JUNK"))
     assert junk_row.split()[1] == "?"
     assert "transport:" in last_table
+
+
+def _status(t, stamp_s, health, dropped):
+    status = t.status_t()
+    status.stamp_ns = int(stamp_s * 1e9)
+    status.health = health
+    status.health_detail = "ok" if health == 0 else "frames late"
+    status.frames_fused = int(10 * stamp_s)
+    status.frames_dropped = dropped
+    counters = []
+    for name, value in [("frames_received", int(10 * stamp_s) + dropped), ("dropped_odometry_late", dropped)]:
+        c = t.counter_t()
+        c.name, c.value = name, value
+        counters.append(c)
+    status.num_counters, status.counters = len(counters), counters
+    stage = t.stage_latency_t()
+    stage.name, stage.p50_ns, stage.p99_ns, stage.samples = "fuse", 800_000, 2_500_000, 10
+    status.num_stages, status.stages = 1, [stage]
+    status.map_used_bytes, status.map_budget_bytes = 10 << 20, 64 << 20
+    return status
+
+
+def test_spy_plot_draws_status_over_time_from_a_log(lookaround_bin, lcm_py_types, tmp_path):
+    """60 STATUS messages (healthy, then degraded with drops rising) and a goal in an LCM log written by the
+    real lcm: `spy --plot` draws every STATUS, with health as a green then amber band."""
+    from PIL import Image
+
+    t = lcm_py_types
+    path = tmp_path / "status.lcmlog"
+    log = lcm.EventLog(str(path), "w", overwrite=True)
+    start = 1_797_000_000
+    for i in range(60):
+        degraded = i >= 40
+        status = _status(t, start + i, 1 if degraded else 0, (i - 39) * 3 if degraded else 0)
+        log.write_event(int((start + i) * 1e6), "LOOKAROUND_STATUS", status.encode())
+        log.write_event(int((start + i) * 1e6) + 1, "LOOKAROUND_GOAL", _goal(t).encode())
+    log.close()
+    out = tmp_path / "status.png"
+    done = subprocess.run(
+        [str(lookaround_bin), "spy", "--url", str(path), "--plot", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "60 STATUS messages drawn" in done.stderr, done.stderr
+    image = Image.open(out).convert("RGB")
+    assert image.width == 1000 and image.height > 800
+    colours = {c for _, c in image.getcolors(maxcolors=1 << 20)}
+    green, amber, red = (60, 170, 80), (240, 170, 40), (210, 50, 40)
+    assert green in colours and amber in colours and red not in colours
+
+    # A log with no STATUS still gives a picture that says so, and a line that says why.
+    empty = tmp_path / "goals.lcmlog"
+    log = lcm.EventLog(str(empty), "w", overwrite=True)
+    log.write_event(start * 10**6, "LOOKAROUND_GOAL", _goal(t).encode())
+    log.close()
+    done = subprocess.run(
+        [str(lookaround_bin), "spy", "--url", str(empty), "--plot", str(tmp_path / "none.png")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 0 and "no STATUS message" in done.stderr, done.stderr

@@ -6,7 +6,8 @@
 
 use std::path::{Path, PathBuf};
 
-use lookaround_sim::picture::{CLASS_COLOURS, Canvas, PlanView};
+use lookaround_picture::Canvas;
+use lookaround_sim::picture::{CLASS_COLOURS, PlanView};
 use lookaround_sim::{
     Action, CameraConfig, CameraPreset, ObjectClass, Observation, PathFollower, Scene, Sim, SimConfig,
 };

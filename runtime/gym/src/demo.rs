@@ -353,7 +353,7 @@ impl Demo {
         let png = out_dir.join("demo.png");
         picture(&self.scene, daemon, &self.truth_path, &objects)
             .save(&png)
-            .map_err(|source| GymError::Sim {
+            .map_err(|source| GymError::Picture {
                 what: format!("cannot write {}", png.display()),
                 source,
             })?;
@@ -458,7 +458,7 @@ fn picture(
     daemon: &Daemon,
     truth_path: &[[f64; 2]],
     objects: &[lookaround_map::ObjectSummary],
-) -> lookaround_sim::picture::Canvas {
+) -> lookaround_picture::Canvas {
     // About 900 pixels across whatever the size of the home.
     let width_m = (scene.bounds_m[2] - scene.bounds_m[0]).max(1.0);
     let mut view = PlanView::new(scene, (900.0 / width_m).clamp(30.0, 120.0));

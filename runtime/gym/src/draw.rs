@@ -3,7 +3,8 @@
 
 use std::path::Path;
 
-use lookaround_sim::picture::{Canvas, PlanView};
+use lookaround_picture::Canvas;
+use lookaround_sim::picture::PlanView;
 use lookaround_sim::{Scene, SceneConfig};
 
 use crate::error::GymError;
@@ -133,7 +134,7 @@ pub fn draw_file(scene_config: &SceneConfig, path: &Path, out: &Path) -> Result<
     })?;
     draw_trajectories(&scene, &file)
         .save(out)
-        .map_err(|source| GymError::Sim {
+        .map_err(|source| GymError::Picture {
             what: format!("cannot write {}", out.display()),
             source,
         })

@@ -28,7 +28,15 @@ pub enum GymError {
     /// The simulator did not take the new scene.
     #[error("cannot reset the simulator: {0}")]
     SimReset(SimError),
-    /// A scene, a picture or a ground-truth file of the simulator.
+    /// A picture could not be written.
+    #[error("{what}: {source}")]
+    Picture {
+        /// What was being done.
+        what: String,
+        /// Why it failed.
+        source: lookaround_picture::PictureError,
+    },
+    /// A scene or a ground-truth file of the simulator.
     #[error("{what}: {source}")]
     Sim {
         /// What was being done.

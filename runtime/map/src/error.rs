@@ -70,11 +70,10 @@ pub enum MapError {
     /// Writing a snapshot failed.
     #[error("writing {path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
-    /// Encoding a PNG failed.
-    #[error("encoding PNG {path}: {source}")]
-    Png {
-        path: PathBuf,
-        source: png::EncodingError,
+    /// Writing a snapshot's picture failed.
+    #[error("{source}")]
+    Picture {
+        source: lookaround_picture::PictureError,
     },
     /// Encoding objects.json failed.
     #[error("encoding {path}: {source}")]

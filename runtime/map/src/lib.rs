@@ -20,6 +20,7 @@
 mod bytes;
 mod config;
 mod error;
+pub mod figure;
 mod input;
 mod lift;
 mod map;

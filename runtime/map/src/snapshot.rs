@@ -1,17 +1,18 @@
 //! A snapshot of the map for people and for the frame queue: `objects.json`, `disagreement.npy`, `explored.npy`
 //! (K×K little-endian float32, NumPy format 1.0, header written here: it is 10 bytes plus one dict line, not
-//! worth a dependency) and 8-bit grey PNG renderings of both (north up: the PNG's top row is the window's max y).
-//! `disagreement.npy` holds H as the map keeps it, the per-cell sum of s(u); its PNG is scaled so the largest cell
-//! is white.
+//! worth a dependency) and figures of both for people ([`crate::figure`]: north up, axes in world metres, a colour
+//! bar; H's scale runs from 0 to its largest cell, with the objects' boxes on it). `disagreement.npy` holds H as the
+//! map keeps it, the per-cell sum of s(u).
 
 use std::fs;
 use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::Serialize;
 
 use crate::config::ScoreKind;
 use crate::error::MapError;
+use crate::figure::{Layer, topdown_figure};
 use crate::map::{MapStats, ObjectSummary, SemanticMap, TopDownMaps};
 use crate::objects::Scores;
 
@@ -132,15 +133,15 @@ impl Snapshot {
         let k = self.topdown.k;
         write_npy_f32(&dir.join("disagreement.npy"), &self.topdown.disagreement, [k, k])?;
         write_npy_f32(&dir.join("explored.npy"), &self.topdown.explored, [k, k])?;
-        let h_max = self.topdown.disagreement.iter().fold(0.0f32, |a, b| a.max(*b));
-        let h_scale = if h_max > 0.0 { 1.0 / h_max } else { 1.0 };
-        write_png(
-            &dir.join("disagreement.png"),
-            &self.topdown.disagreement,
-            h_scale,
-            k,
-        )?;
-        write_png(&dir.join("explored.png"), &self.topdown.explored, 1.0, k)?;
+        for (layer, name) in [
+            (Layer::Disagreement, "disagreement.png"),
+            (Layer::Explored, "explored.png"),
+        ] {
+            topdown_figure(&self.topdown, &self.objects, layer, self.score_kind)
+                .canvas
+                .save(&dir.join(name))
+                .map_err(|source| MapError::Picture { source })?;
+        }
         let objects: Vec<ObjectJson<'_>> = self
             .objects
             .iter()
@@ -218,31 +219,4 @@ fn write_npy(
     let bytes: Vec<u8> = bytes.collect();
     w.write_all(&bytes).map_err(io)?;
     w.flush().map_err(io)
-}
-
-/// Writes `data × scale`, clamped to [0, 1], as 8-bit grey.
-fn write_png(path: &Path, data: &[f32], scale: f32, k: usize) -> Result<(), MapError> {
-    let io = |source| MapError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let png_err = |source| MapError::Png {
-        path: PathBuf::from(path),
-        source,
-    };
-    let file = fs::File::create(path).map_err(io)?;
-    let mut enc = png::Encoder::new(BufWriter::new(file), k as u32, k as u32);
-    enc.set_color(png::ColorType::Grayscale);
-    enc.set_depth(png::BitDepth::Eight);
-    let mut writer = enc.write_header().map_err(png_err)?;
-    let mut pixels = Vec::with_capacity(k * k);
-    for r in (0..k).rev() {
-        pixels.extend(
-            data[r * k..(r + 1) * k]
-                .iter()
-                .map(|v| ((v * scale).clamp(0.0, 1.0) * 255.0).round() as u8),
-        );
-    }
-    writer.write_image_data(&pixels).map_err(png_err)?;
-    writer.finish().map_err(png_err)
 }

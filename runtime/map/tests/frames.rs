@@ -8,6 +8,7 @@ mod scene;
 
 use lookaround_map::{
     DepthImage, Detection, DropReason, Frame, MapConfig, MapError, MaskView, PinholeIntrinsics, SemanticMap,
+    figure,
 };
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use scene::{Camera, DEPTH_SCALE, OwnedDetection, Scene, detect, look_at, render};
@@ -390,11 +391,45 @@ fn snapshot_writes_json_npy_and_png() {
         };
         let first = f32::from_le_bytes(bytes[10 + hlen..14 + hlen].try_into().unwrap());
         assert_eq!(first, data[0]);
+        // The picture is the figure of that layer, pixel for pixel: RGB, the plot K × 4 pixels wide.
         let png = png::Decoder::new(std::io::BufReader::new(
             std::fs::File::open(dir.join(format!("{name}.png"))).unwrap(),
         ));
-        let reader = png.read_info().unwrap();
-        assert_eq!((reader.info().width, reader.info().height), (128, 128));
+        let mut reader = png.read_info().unwrap();
+        let mut pixels = vec![0; reader.output_buffer_size().unwrap()];
+        reader.next_frame(&mut pixels).unwrap();
+        let layer = if name == "disagreement" {
+            figure::Layer::Disagreement
+        } else {
+            figure::Layer::Explored
+        };
+        let fig = figure::topdown_figure(&snap.topdown, &snap.objects, layer, snap.score_kind);
+        assert_eq!(fig.plot.width, 512);
+        assert_eq!(
+            (reader.info().width as usize, reader.info().height as usize),
+            (fig.canvas.width, fig.canvas.height)
+        );
+        assert_eq!(pixels, fig.canvas.rgb);
     }
+    // North up, in world metres: the cell of H's largest value is drawn at the top of the colour scale
+    // where the plot's axes put that cell's centre, and an empty cell at the bottom of it.
+    let td = &snap.topdown;
+    let fig = figure::topdown_figure(td, &[], figure::Layer::Disagreement, snap.score_kind);
+    let (hot, _) =
+        td.disagreement.iter().enumerate().fold(
+            (0, f32::MIN),
+            |best, (i, &v)| if v > best.1 { (i, v) } else { best },
+        );
+    let empty = td.disagreement.iter().position(|&v| v == 0.0).unwrap();
+    let pixel_of_cell = |i: usize| {
+        let (row, col) = (i / td.k, i % td.k);
+        let x = td.window_min_xy_m[0] + (col as f64 + 0.5) * td.cell_m;
+        let y = td.window_min_xy_m[1] + (row as f64 + 0.5) * td.cell_m;
+        let (px, py) = fig.plot.to_px(x, y);
+        let at = (py as usize * fig.canvas.width + px as usize) * 3;
+        [fig.canvas.rgb[at], fig.canvas.rgb[at + 1], fig.canvas.rgb[at + 2]]
+    };
+    assert_eq!(pixel_of_cell(hot), lookaround_picture::plot::viridis(1.0));
+    assert_eq!(pixel_of_cell(empty), lookaround_picture::plot::viridis(0.0));
     std::fs::remove_dir_all(&dir).unwrap();
 }

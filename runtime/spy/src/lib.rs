@@ -1,9 +1,12 @@
-//! What `lookaround spy` shows: per-channel statistics and JSON renderings of decoded messages.
+//! What `lookaround spy` shows: per-channel statistics, JSON renderings of decoded messages, and ([`plot`]) the
+//! daemon's STATUS over time as a picture.
 //!
 //! For: people reading live traffic or a log in a terminal (the real `lcm-spy` is the graphical peer; it
 //! needs the Java classes of our types). Not for: transport — the caller feeds received messages in, so the
 //! same code serves `udpm://` and `file://` sources. Messages are recognised by their fingerprint, looked up
 //! in [`lcm_types::registry`], never by channel name.
+
+pub mod plot;
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;

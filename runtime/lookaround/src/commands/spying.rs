@@ -1,11 +1,13 @@
 //! `lookaround spy`: the terminal peer of `lcm-spy`.
 
 use std::io::Write as _;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use lookaround_lcm::{Lcm, RecvError};
 use lookaround_spy::Spy;
+use lookaround_spy::plot::StatusPlot;
 
 /// Arguments of `lookaround spy`.
 #[derive(Debug, clap::Args)]
@@ -26,6 +28,10 @@ pub struct Args {
     /// Stop after this many seconds.
     #[arg(long, value_parser = super::non_negative)]
     seconds: Option<f64>,
+    /// Also draw the daemon's STATUS over time into this PNG when done: health, stage latencies, frame rates,
+    /// drops and errors, memory (e.g. `spy --url robot.lcmlog --plot status.png`).
+    #[arg(long)]
+    plot: Option<PathBuf>,
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
@@ -44,6 +50,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .seconds
         .map(|s| started + Duration::from_secs_f64(s.max(0.0)));
     let mut spy = Spy::new();
+    let mut status = args.plot.as_ref().map(|_| StatusPlot::new());
     let mut seen = 0u64;
     let mut next_table = started + Duration::from_secs(1);
     let mut out = std::io::stdout().lock();
@@ -58,6 +65,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         match subscription.recv_timeout(wait) {
             Ok(message) => {
                 seen += 1;
+                if let Some(status) = &mut status {
+                    status.observe(&message.payload);
+                }
                 if args.json {
                     let line = lookaround_spy::message_json(
                         &message.channel,
@@ -85,6 +95,21 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
         // Live, the rates stay those of the last whole interval.
         print_table(&mut out, &spy, &lcm, &label, started)?;
+    }
+    if let (Some(plot), Some(path)) = (status, &args.plot) {
+        plot.draw(&format!("lookaround status on {label}"))
+            .save(path)
+            .with_context(|| format!("cannot write --plot {}", path.display()))?;
+        let note = if plot.is_empty() {
+            " (no STATUS message was received: the picture says so)"
+        } else {
+            ""
+        };
+        eprintln!(
+            "spy: {} STATUS messages drawn into {}{note}",
+            plot.len(),
+            path.display()
+        );
     }
     if seen == 0 && args.channel != ".*" {
         eprintln!(
