@@ -397,3 +397,20 @@ def test_a_queue_session_exports_to_foxglove(robot, lookaround_bin, tmp_path):
     )
     assert again.returncode != 0 and "must not exist" in again.stderr
     assert _read_mcap(out)[1].keys() == topics.keys()
+
+
+def test_bad_arguments_are_refused_with_the_fix(lookaround_bin, tmp_path):
+    def run(*args):
+        return subprocess.run(
+            [str(lookaround_bin), "foxglove", *map(str, args)], capture_output=True, text=True, timeout=60
+        )
+
+    bad = run("--url", "memq://", "--bind", "localhost")
+    assert bad.returncode == 1 and "is not HOST:PORT" in bad.stderr, bad.stderr
+    bad = run("--url", "memq://", "--bind", "127.0.0.1:99999")
+    assert bad.returncode == 1 and "not a number from 0 to 65535" in bad.stderr, bad.stderr
+    taken = tmp_path / "taken.mcap"
+    taken.write_bytes(b"someone's file")
+    bad = run("--url", "memq://", "--mcap", taken)
+    assert bad.returncode == 1 and "must not exist" in bad.stderr, bad.stderr
+    assert taken.read_bytes() == b"someone's file"
