@@ -427,37 +427,38 @@ impl Outputs {
                     explored,
                     objects,
                 },
-                Decoded::Disagreement(m),
+                Decoded::Disagreement(_) | Decoded::Snapshot(_),
             ) => {
-                let grid = GridGeometry::of(
-                    m.stamp_ns,
-                    &m.frame_id,
-                    m.size_cells,
-                    m.resolution_m,
-                    m.origin_xy_m,
-                );
-                out.log(disagreement, &grid.float_grid("disagreement", &m.disagreement));
-                out.log(explored, &grid.float_grid("explored", &m.explored));
-                out.log(objects, &summary_boxes(m, class_names));
-            }
-            (
-                Kind::Map {
-                    disagreement,
-                    explored,
-                    objects,
-                },
-                Decoded::Snapshot(s),
-            ) => {
-                let grid = GridGeometry::of(
-                    s.stamp_ns,
-                    &s.frame_id,
-                    s.size_cells,
-                    s.resolution_m,
-                    s.origin_xy_m,
-                );
-                out.log(disagreement, &grid.float_grid("disagreement", &s.disagreement));
-                out.log(explored, &grid.float_grid("explored", &s.explored));
-                out.log(objects, &snapshot_boxes(s, class_names));
+                let (grid, h, m, scene) = match decoded {
+                    Decoded::Disagreement(d) => (
+                        GridGeometry::of(
+                            d.stamp_ns,
+                            &d.frame_id,
+                            d.size_cells,
+                            d.resolution_m,
+                            d.origin_xy_m,
+                        ),
+                        &d.disagreement,
+                        &d.explored,
+                        summary_boxes(d, class_names),
+                    ),
+                    Decoded::Snapshot(s) => (
+                        GridGeometry::of(
+                            s.stamp_ns,
+                            &s.frame_id,
+                            s.size_cells,
+                            s.resolution_m,
+                            s.origin_xy_m,
+                        ),
+                        &s.disagreement,
+                        &s.explored,
+                        snapshot_boxes(s, class_names),
+                    ),
+                    _ => return,
+                };
+                out.log(disagreement, &grid.float_grid("disagreement", h));
+                out.log(explored, &grid.float_grid("explored", m));
+                out.log(objects, &scene);
             }
             (
                 Kind::Status {

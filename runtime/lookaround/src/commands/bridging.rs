@@ -2,13 +2,12 @@
 //! files Foxglove and the mcap tools read (`lookaround_foxglove` has the table of topics and schemas).
 
 use std::path::PathBuf;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, bail};
 use lookaround_foxglove::{Bridge, Counts, foxglove};
-use lookaround_lcm::{Lcm, RecvError};
+use lookaround_lcm::RecvError;
 
 /// Arguments of `lookaround foxglove`.
 #[derive(Debug, clap::Args)]
@@ -33,11 +32,8 @@ pub struct Args {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let url = super::lcm_url(&args.url);
-    let lcm = Lcm::new(&url).with_context(|| format!("cannot open LCM URL {url:?}"))?;
-    let subscription = lcm
-        .subscribe(&args.channel)
-        .with_context(|| format!("bad --channel pattern {:?}", args.channel))?;
+    // The transport lives as long as it is bound: to the end of the run.
+    let (_lcm, subscription, _) = super::listen(&args.url, &args.channel)?;
     let ctx = foxglove::Context::new();
     let mut bridge = Bridge::new(&ctx);
     let writer =
@@ -62,10 +58,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             Some(server)
         }
     };
-    let stop = Arc::new(AtomicBool::new(false));
-    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(signal, Arc::clone(&stop)).context("cannot install signal handlers")?;
-    }
+    let stop = super::stop_on_signals()?;
     let started = Instant::now();
     let deadline = args
         .seconds

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
@@ -39,10 +39,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     );
     let mut ports = Ports::with_lcm(lcm);
     let mut inputs = Inputs::open(&mut ports, &config.ports, config.map.clone(), config.sync.clone())?;
-    let stop = Arc::new(AtomicBool::new(false));
-    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(signal, Arc::clone(&stop)).context("cannot install signal handlers")?;
-    }
+    let stop = super::stop_on_signals()?;
     let started = Instant::now();
     let deadline = args
         .seconds

@@ -14,6 +14,32 @@ pub mod simulate;
 pub mod spying;
 pub mod types;
 
+/// Opens `--url` (a plain path is a log, see [`lcm_url`]) and subscribes to the channels `--channel` matches:
+/// what `spy` and `foxglove` read. Returns the URL as opened too, for messages.
+pub fn listen(
+    url_arg: &str,
+    channel: &str,
+) -> anyhow::Result<(lookaround_lcm::Lcm, lookaround_lcm::Subscription, String)> {
+    use anyhow::Context as _;
+    let url = lcm_url(url_arg);
+    let lcm = lookaround_lcm::Lcm::new(&url).with_context(|| format!("cannot open LCM URL {url:?}"))?;
+    let subscription = lcm
+        .subscribe(channel)
+        .with_context(|| format!("bad --channel pattern {channel:?}"))?;
+    Ok((lcm, subscription, url))
+}
+
+/// A flag that SIGINT and SIGTERM set: the long-running subcommands stop cleanly at their next check of it.
+pub fn stop_on_signals() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    use anyhow::Context as _;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, std::sync::Arc::clone(&stop))
+            .context("cannot install signal handlers")?;
+    }
+    Ok(stop)
+}
+
 /// A command-line number that must be finite and at least 0 (seconds, rates, speeds), for clap's
 /// `value_parser`: `--seconds -1` is refused with the value and what was expected.
 pub fn non_negative(text: &str) -> Result<f64, String> {

@@ -76,10 +76,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     let mut notifier = Notifier::from_env();
     let mut daemon = open(&config, &mut notifier)?;
-    let stop = Arc::new(AtomicBool::new(false));
-    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(signal, Arc::clone(&stop)).context("cannot install signal handlers")?;
-    }
+    let stop = super::stop_on_signals()?;
     let hangup = Arc::new(AtomicBool::new(false));
     signal_hook::flag::register(signal_hook::consts::SIGHUP, Arc::clone(&hangup))
         .context("cannot install the SIGHUP handler")?;

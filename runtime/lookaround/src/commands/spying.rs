@@ -35,11 +35,7 @@ pub struct Args {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
-    let url = super::lcm_url(&args.url);
-    let lcm = Lcm::new(&url).with_context(|| format!("cannot open LCM URL {url:?}"))?;
-    let subscription = lcm
-        .subscribe(&args.channel)
-        .with_context(|| format!("bad --channel pattern {:?}", args.channel))?;
+    let (lcm, subscription, url) = super::listen(&args.url, &args.channel)?;
     let label = if args.url.is_empty() {
         "the default LCM URL".to_owned()
     } else {
