@@ -7,7 +7,6 @@ use lookaround_picture::plot::{self, Axes, INK, PALETTE, TEXT};
 
 use crate::config::ScoreKind;
 use crate::map::TopDownMaps;
-use crate::snapshot::ObjectRecord;
 
 /// Which map a figure shows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -16,6 +15,19 @@ pub enum Layer {
     Disagreement,
     /// M: explored fraction × 0.5, the agent's cells 1.
     Explored,
+}
+
+/// An object as the figure of H draws it: its box from above, in its class's colour.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outline<'a> {
+    /// Class index in the class-score vector (picks the colour).
+    pub class_index: usize,
+    /// Class name, for the legend.
+    pub class: &'a str,
+    /// Min corner [x, y], world metres.
+    pub min_xy: [f64; 2],
+    /// Max corner [x, y], world metres.
+    pub max_xy: [f64; 2],
 }
 
 /// A figure and where its plot lies on it (for overlays and tests).
@@ -36,7 +48,7 @@ fn cell_px(k: usize) -> i64 {
 /// Draws `layer` of `maps`; on H the `objects` as boxes (those outside the window are clipped).
 pub fn topdown_figure(
     maps: &TopDownMaps,
-    objects: &[ObjectRecord],
+    objects: &[Outline<'_>],
     layer: Layer,
     score_kind: ScoreKind,
 ) -> Figure {
@@ -107,8 +119,8 @@ pub fn topdown_figure(
         let rim = 2.0 * extent / side as f64;
         for o in objects {
             let colour = PALETTE[o.class_index % PALETTE.len()];
-            let [bx0, by0, _] = o.bbox_min;
-            let [bx1, by1, _] = o.bbox_max;
+            let [bx0, by0] = o.min_xy;
+            let [bx1, by1] = o.max_xy;
             let outline = |d: f64| {
                 let (a0, b0, a1, b1) = (bx0 - d, by0 - d, bx1 + d, by1 + d);
                 [(a0, b0), (a1, b0), (a1, b1), (a0, b1), (a0, b0)]
@@ -116,7 +128,7 @@ pub fn topdown_figure(
             plot::polyline(&mut canvas, &axes, &outline(rim), [255, 255, 255]);
             plot::polyline(&mut canvas, &axes, &outline(0.0), colour);
             if !classes.iter().any(|(c, _)| *c == o.class_index) {
-                classes.push((o.class_index, &o.class));
+                classes.push((o.class_index, o.class));
             }
         }
         classes.sort_unstable();

@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use crate::config::ScoreKind;
 use crate::error::MapError;
-use crate::figure::{Layer, topdown_figure};
+use crate::figure::{Figure, Layer, Outline, topdown_figure};
 use crate::map::{MapStats, ObjectSummary, SemanticMap, TopDownMaps};
 use crate::objects::Scores;
 
@@ -122,6 +122,21 @@ struct ObjectJson<'a> {
 }
 
 impl Snapshot {
+    /// The picture of one layer, as `write_to_dir` saves it: H with the objects' boxes, or M.
+    pub fn figure(&self, layer: Layer) -> Figure {
+        let outlines: Vec<Outline<'_>> = self
+            .objects
+            .iter()
+            .map(|o| Outline {
+                class_index: o.class_index,
+                class: &o.class,
+                min_xy: [o.bbox_min[0], o.bbox_min[1]],
+                max_xy: [o.bbox_max[0], o.bbox_max[1]],
+            })
+            .collect();
+        topdown_figure(&self.topdown, &outlines, layer, self.score_kind)
+    }
+
     /// Writes `objects.json` (a list of objects), `map.json` (score kind and map counters),
     /// `disagreement.npy`, `explored.npy`, `disagreement.png` and `explored.png` into `dir` (created if
     /// missing).
@@ -137,7 +152,7 @@ impl Snapshot {
             (Layer::Disagreement, "disagreement.png"),
             (Layer::Explored, "explored.png"),
         ] {
-            topdown_figure(&self.topdown, &self.objects, layer, self.score_kind)
+            self.figure(layer)
                 .canvas
                 .save(&dir.join(name))
                 .map_err(|source| MapError::Picture { source })?;

@@ -403,7 +403,7 @@ fn snapshot_writes_json_npy_and_png() {
         } else {
             figure::Layer::Explored
         };
-        let fig = figure::topdown_figure(&snap.topdown, &snap.objects, layer, snap.score_kind);
+        let fig = snap.figure(layer);
         assert_eq!(fig.plot.width, 512);
         assert_eq!(
             (reader.info().width as usize, reader.info().height as usize),
