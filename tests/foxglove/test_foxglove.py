@@ -13,6 +13,7 @@ import asyncio
 import base64
 import json
 import re
+import signal
 import struct
 import subprocess
 import sys
@@ -183,8 +184,10 @@ def robot(lookaround_bin, tmp_path_factory, lcm_py_types, udpm_urls):
     time.sleep(1.0)  # the daemon's last goal and status, the bridge's last messages
     client.stop.set()
     client.join(timeout=10)
+    # SIGTERM, not SIGINT: started from a background job (as CI may run us), children inherit SIGINT ignored,
+    # and lcm-logger keeps that (it stopped only on SIGTERM there).
     for p in (daemon, logger, bridge):
-        p.send_signal(subprocess.signal.SIGINT)
+        p.send_signal(signal.SIGTERM)
     for p in (daemon, logger, bridge):
         p.wait(timeout=30)
     summary = bridge.stdout.read()
