@@ -51,12 +51,23 @@ pub struct Counts {
     /// Foxglove messages logged, per topic.
     pub logged: BTreeMap<String, u64>,
     pub unknown_type: u64,
+    /// The first [`Counts::NAMED`] channels where something was skipped (any reason), to name in a summary.
+    pub skipped_on: Vec<String>,
     pub decode_errors: u64,
     pub untracked: u64,
     pub type_changed: u64,
 }
 
 impl Counts {
+    /// Channels named in [`Counts::skipped_on`].
+    pub const NAMED: usize = 8;
+
+    fn skipped(&mut self, channel: &str) {
+        if self.skipped_on.len() < Self::NAMED && !self.skipped_on.iter().any(|c| c == channel) {
+            self.skipped_on.push(channel.chars().take(64).collect());
+        }
+    }
+
     /// Every message fed.
     pub fn fed(&self) -> u64 {
         self.converted.values().sum::<u64>()
@@ -118,18 +129,21 @@ impl Bridge {
             .and_then(|fp| lcm_types::type_of_fingerprint(u64::from_be_bytes(*fp)))
         else {
             self.counts.unknown_type += 1;
+            self.counts.skipped(channel);
             return Fed::UnknownType;
         };
         let decoded = match Decoded::of(info.fingerprint, payload) {
             Some(Ok(m)) => m,
             Some(Err(_)) | None => {
                 self.counts.decode_errors += 1;
+                self.counts.skipped(channel);
                 return Fed::DecodeError;
             }
         };
         if !self.channels.contains_key(channel) {
             if self.channels.len() >= Self::MAX_CHANNELS {
                 self.counts.untracked += 1;
+                self.counts.skipped(channel);
                 return Fed::Untracked;
             }
             let outputs = Outputs::new(&self.ctx, channel, &decoded);
@@ -138,6 +152,7 @@ impl Bridge {
         let outputs = self.channels.get_mut(channel).expect("inserted above");
         if outputs.fingerprint != info.fingerprint {
             self.counts.type_changed += 1;
+            self.counts.skipped(channel);
             return Fed::TypeChanged;
         }
         if let Some(names) = decoded.class_names() {
@@ -586,6 +601,7 @@ mod tests {
             assert_eq!(b.feed("ODOM0", 3, &odometry_at(0.1, 3)), Fed::Logged(3));
         });
         assert_eq!((counts.untracked, counts.type_changed), (1, 1));
+        assert_eq!(counts.skipped_on, ["ONE_MORE", "ODOM0"]);
         assert_eq!(counts.converted.len(), Bridge::MAX_CHANNELS);
     }
 

@@ -128,5 +128,8 @@ pub fn summary(counts: &Counts, took: Duration) -> String {
             line.push_str(&format!("; {n} {what} (skipped)"));
         }
     }
+    if !counts.skipped_on.is_empty() {
+        line.push_str(&format!(" on {}", counts.skipped_on.join(", ")));
+    }
     line
 }
