@@ -16,7 +16,7 @@ use crate::health::HealthConfig;
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum PolicyKind {
-    /// The exported policy network (`model_path`), run with tract: Look Around or a learned baseline.
+    /// The exported policy network (`model_path`): Look Around or a learned baseline.
     Onnx,
     /// A random reachable goal (the paper's Random baseline).
     Random,
@@ -35,6 +35,27 @@ impl PolicyKind {
     }
 }
 
+/// Which code runs the network (`[daemon.onnx] engine`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize, schemars::JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum OnnxEngine {
+    /// The project's own implementation when the file is the paper's network and agrees with tract on
+    /// probe inputs at load (about 4× faster), else tract.
+    #[default]
+    Auto,
+    /// Always tract.
+    Tract,
+}
+
+impl From<OnnxEngine> for lookaround_policy::Engine {
+    fn from(engine: OnnxEngine) -> Self {
+        match engine {
+            OnnxEngine::Auto => Self::Auto,
+            OnnxEngine::Tract => Self::Tract,
+        }
+    }
+}
+
 /// How the network's goals are taken (`[daemon.onnx]`).
 #[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
@@ -45,6 +66,9 @@ pub struct OnnxConfig {
     pub sample: bool,
     /// Seed of the draws; the same seed and maps give the same goals.
     pub seed: u64,
+    /// Which code runs the network: "auto" (the project's implementation of the paper's network, checked
+    /// against tract at load; tract for any other graph, and the log says why) or "tract".
+    pub engine: OnnxEngine,
 }
 
 impl Default for OnnxConfig {
@@ -52,6 +76,7 @@ impl Default for OnnxConfig {
         Self {
             sample: true,
             seed: 0,
+            engine: OnnxEngine::Auto,
         }
     }
 }

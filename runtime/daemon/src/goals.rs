@@ -54,7 +54,12 @@ impl GoalSource {
     pub fn open(kind: PolicyKind, config: &DaemonConfig, k: usize) -> Result<Self, DaemonError> {
         Ok(match kind {
             PolicyKind::Onnx => {
-                let policy = OnnxPolicy::load(&config.model_path, k)?;
+                let policy = OnnxPolicy::load_with(&config.model_path, k, config.onnx.engine.into())?;
+                tracing::info!(
+                    "policy {}: run by {}",
+                    config.model_path.display(),
+                    policy.engine()
+                );
                 if config.onnx.sample && !policy.has_logit_std() {
                     return Err(DaemonError::NoLogitStd {
                         path: config.model_path.clone(),

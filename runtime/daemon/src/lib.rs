@@ -25,7 +25,7 @@ pub mod simulated;
 pub mod sync;
 pub mod timing;
 
-pub use config::{DaemonConfig, OnnxConfig, PolicyKind, PortsConfig};
+pub use config::{DaemonConfig, OnnxConfig, OnnxEngine, PolicyKind, PortsConfig};
 pub use daemon::{Daemon, DaemonCounters};
 pub use error::DaemonError;
 pub use goals::GoalSource;

@@ -1,4 +1,5 @@
-//! The learned exploration policy: an exported ONNX network run with tract.
+//! The learned exploration policy: an exported ONNX network, run by hand ([`native`]) when the file is
+//! the paper's network, else with tract.
 //!
 //! For: turning the policy's inputs — the disagreement map H (K×K, in units of one object's largest score,
 //! ≥ 0: `TopDownMaps::policy_disagreement_into`), the explored map M (K×K, in [0, 1]) and the agent's yaw —
@@ -10,12 +11,19 @@
 //! building the maps (`lookaround_map`), choosing goals without a network (random and frontier live in
 //! `lookaround_plan`), or turning the goal into map coordinates and a path (the daemon and planner).
 //!
+//! How it runs ([`Engine`]): at load the graph is read; when it is exactly the network of `policy_net.py`,
+//! [`native`] computes it (Winograd convolutions, ~4× faster than tract here), after checking on probe
+//! inputs that it gives tract's goals within [`NATIVE_AGREEMENT`]; otherwise tract runs it and
+//! [`OnnxPolicy::engine`] says why.
+//!
 //! Thread-safety: an [`OnnxPolicy`] is `Send`; one thread runs it at a time (`&mut self`).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use tract_onnx::prelude::*;
+
+mod native;
 
 /// Orientation bins of the network's embedding: 72 bins of 5°.
 pub const ORIENTATION_BINS: usize = 72;
@@ -29,6 +37,21 @@ pub const OUTPUT_LOGIT_STD: &str = "goal_logit_std";
 /// Sampled goals are kept within this many logits of the window's middle, as in training
 /// (`LOGIT_BOUND` of `models/lookaround_models/gym_env.py`).
 pub const LOGIT_BOUND: f64 = 10.0;
+
+/// Largest difference, per goal coordinate, between the native network and tract on the probe inputs
+/// for the native network to be used (the parity test against torch allows 1e-4).
+pub const NATIVE_AGREEMENT: f32 = 1e-5;
+
+/// Which code runs the network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Engine {
+    /// The native network when the file is the paper's network and it agrees with tract at load, else
+    /// tract.
+    #[default]
+    Auto,
+    /// Always tract.
+    Tract,
+}
 
 /// What is wrong with a policy model, or with an input given to it.
 #[derive(Debug, thiserror::Error)]
@@ -119,11 +142,21 @@ pub struct OnnxPolicy {
     logit_std_output: Option<usize>,
     /// H then M, K×K each: the `maps` input's data, reused between decisions.
     maps: Vec<f32>,
+    /// The network by hand, when it runs this model.
+    native: Option<native::Network>,
+    /// Which engine runs, and why, for people.
+    engine: String,
 }
 
 impl OnnxPolicy {
-    /// Loads `path`, checks that its interface is the one above with maps of side `k`, and optimises it.
+    /// Loads `path`, checks that its interface is the one above with maps of side `k`, and optimises it;
+    /// [`Engine::Auto`].
     pub fn load(path: &Path, k: usize) -> Result<Self, PolicyError> {
+        Self::load_with(path, k, Engine::Auto)
+    }
+
+    /// [`OnnxPolicy::load`] with the engine chosen.
+    pub fn load_with(path: &Path, k: usize, engine: Engine) -> Result<Self, PolicyError> {
         let load_err = |e: TractError| PolicyError::Load {
             path: path.to_owned(),
             message: format!("{e:#}"),
@@ -149,13 +182,75 @@ impl OnnxPolicy {
             .into_optimized()
             .and_then(|m| m.into_runnable())
             .map_err(load_err)?;
-        Ok(Self {
+        let mut policy = Self {
             path: path.to_owned(),
             k,
             model,
             logit_std_output,
             maps: vec![0.0; 2 * k * k],
-        })
+            native: None,
+            engine: "tract ([daemon.onnx] engine = \"tract\")".to_owned(),
+        };
+        if engine == Engine::Auto {
+            let network = onnx()
+                .proto_model_for_path(path)
+                .map_err(|e| format!("{e:#}"))
+                .and_then(|proto| proto.graph.ok_or_else(|| "the file has no graph".to_owned()))
+                .and_then(|graph| native::read::weights(&graph))
+                .and_then(|w| native::Network::new(w, k, native::Isa::detect()));
+            policy.engine = match network {
+                Ok(network) => policy.adopt(network)?,
+                Err(why) => format!("tract (not the paper's network: {why})"),
+            };
+        }
+        Ok(policy)
+    }
+
+    /// Runs `network` and tract on the probe inputs; keeps `network` if every goal agrees within
+    /// [`NATIVE_AGREEMENT`] and the spread is the same. The engine's description.
+    fn adopt(&mut self, mut network: native::Network) -> Result<String, PolicyError> {
+        let cells = self.k * self.k;
+        let mut worst = 0.0f32;
+        for (probe, yaw_rad) in [0.0, 1.3, 2.9, 4.4, 6.0].into_iter().enumerate() {
+            let (h, m) = probe_maps(self.k, probe as u32);
+            let input = PolicyInput {
+                disagreement: &h,
+                explored: &m,
+                yaw_rad,
+            };
+            let by_tract = self.run(&input)?;
+            self.maps[..cells].copy_from_slice(&h);
+            self.maps[cells..].copy_from_slice(&m);
+            let goal = network.goal(&self.maps, orientation_bin(yaw_rad) as usize);
+            let diff = (goal[0] - by_tract.goal.u)
+                .abs()
+                .max((goal[1] - by_tract.goal.v).abs());
+            if diff.is_nan() || diff > NATIVE_AGREEMENT {
+                return Ok(format!(
+                    "tract (the native network's goal {goal:?} differs from tract's {:?} by {diff:e} on probe \
+                     {probe}, more than {NATIVE_AGREEMENT:e})",
+                    [by_tract.goal.u, by_tract.goal.v]
+                ));
+            }
+            if by_tract.logit_std != network.logit_std() {
+                return Ok(format!(
+                    "tract (the file's goal_logit_std {:?} is not what tract computes, {:?})",
+                    network.logit_std(),
+                    by_tract.logit_std
+                ));
+            }
+            worst = worst.max(diff);
+        }
+        let isa = network.isa().name();
+        self.native = Some(network);
+        Ok(format!(
+            "native (Winograd convolutions, {isa}; within {worst:.1e} of tract on 5 probes)"
+        ))
+    }
+
+    /// Which engine runs the network and, for tract, why: for the start-up log.
+    pub fn engine(&self) -> &str {
+        &self.engine
     }
 
     /// K, the side of the map inputs.
@@ -203,6 +298,19 @@ impl OnnxPolicy {
         };
         self.maps[..cells].copy_from_slice(input.disagreement);
         self.maps[cells..].copy_from_slice(input.explored);
+        if let Some(network) = &mut self.native {
+            let [u, v] = network.goal(&self.maps, orientation_bin(input.yaw_rad) as usize);
+            if !(u.is_finite() && v.is_finite()) {
+                return Err(run_err(anyhow_msg(&format!("goal [{u}, {v}] is not finite"))));
+            }
+            return Ok(PolicyOutput {
+                goal: WindowGoal {
+                    u: u.clamp(0.0, 1.0),
+                    v: v.clamp(0.0, 1.0),
+                },
+                logit_std: network.logit_std(),
+            });
+        }
         let maps = Tensor::from_shape(&[1, 2, self.k, self.k], &self.maps).map_err(run_err)?;
         let orientation = tensor1(&[orientation_bin(input.yaw_rad)]);
         let outputs = self
@@ -235,6 +343,21 @@ impl OnnxPolicy {
             .transpose()?;
         Ok(PolicyOutput { goal, logit_std })
     }
+}
+
+/// Probe maps for the agreement check: H spread over [0, 3] (above 1 where objects share a cell, as the
+/// daemon gives), M in blocks of 0, 0.5 and 1.
+fn probe_maps(k: usize, probe: u32) -> (Vec<f32>, Vec<f32>) {
+    let hash = |i: usize| {
+        (i as u32)
+            .wrapping_mul(2_654_435_761)
+            .wrapping_add(probe.wrapping_mul(40_503))
+    };
+    let h = (0..k * k).map(|i| (hash(i) % 3001) as f32 / 1000.0).collect();
+    let m = (0..k * k)
+        .map(|i| [0.0, 0.5, 1.0][((i / k / 9 + i % k / 7) as u32 + probe) as usize % 3])
+        .collect();
+    (h, m)
 }
 
 fn anyhow_msg(message: &str) -> TractError {

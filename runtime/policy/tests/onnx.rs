@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use lookaround_policy::{OnnxPolicy, PolicyError, PolicyInput};
+use lookaround_policy::{Engine, OnnxPolicy, PolicyError, PolicyInput};
 
 fn untrained() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/policies/untrained.onnx")
@@ -133,4 +133,94 @@ fn bad_inputs_are_errors_not_goals() {
             })
             .is_err()
     );
+}
+
+fn shipped_policies() -> Vec<PathBuf> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/policies");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "onnx"))
+        .collect();
+    files.sort();
+    files
+}
+
+#[test]
+fn every_shipped_policy_runs_natively_with_tracts_goals() {
+    let files = shipped_policies();
+    assert!(files.len() >= 8, "{files:?}");
+    for file in files {
+        let mut native = OnnxPolicy::load(&file, 128).unwrap();
+        assert!(
+            native.engine().starts_with("native"),
+            "{}: {}",
+            file.display(),
+            native.engine()
+        );
+        let mut tract = OnnxPolicy::load_with(&file, 128, Engine::Tract).unwrap();
+        assert!(tract.engine().starts_with("tract"), "{}", tract.engine());
+        let mut worst = 0.0f32;
+        for seed in 0..12u32 {
+            let (mut h, m) = maps(128, seed * 31 + 7);
+            // Sparse disagreement, as a robot sees it: most cells 0, a few objects' worth above 1.
+            if seed % 2 == 1 {
+                for (i, v) in h.iter_mut().enumerate() {
+                    *v = if i % 211 < 3 { *v * 2.5 } else { 0.0 };
+                }
+            }
+            let input = PolicyInput {
+                disagreement: &h,
+                explored: &m,
+                yaw_rad: f64::from(seed) * 0.55 - 3.0,
+            };
+            let (a, b) = (native.run(&input).unwrap(), tract.run(&input).unwrap());
+            worst = worst
+                .max((a.goal.u - b.goal.u).abs())
+                .max((a.goal.v - b.goal.v).abs());
+            assert_eq!(a.logit_std, b.logit_std, "{}", file.display());
+        }
+        assert!(
+            worst <= 1e-5,
+            "{}: native and tract differ by {worst:e}",
+            file.display()
+        );
+    }
+}
+
+#[test]
+fn a_graph_that_is_not_the_papers_network_runs_on_tract_and_says_why() {
+    use prost::Message;
+    let bytes = std::fs::read(untrained()).unwrap();
+    let mut model = tract_onnx::pb::ModelProto::decode(bytes.as_slice()).unwrap();
+    // The second trunk layer scaled by alpha = 0.5: valid ONNX that tract runs, not what policy_net.py
+    // exports.
+    let graph = model.graph.as_mut().unwrap();
+    let gemm = graph
+        .node
+        .iter_mut()
+        .find(|n| n.op_type == "Gemm" && n.input.get(1).is_some_and(|w| w == "trunk.2.weight"))
+        .unwrap();
+    gemm.attribute.iter_mut().find(|a| a.name == "alpha").unwrap().f = 0.5;
+    let dir = std::env::temp_dir().join(format!("lookaround-policy-alpha-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("alpha.onnx");
+    std::fs::write(&file, model.encode_to_vec()).unwrap();
+    let mut policy = OnnxPolicy::load(&file, 128).unwrap();
+    let engine = policy.engine().to_owned();
+    assert!(
+        engine.starts_with("tract (not the paper's network") && engine.contains("alpha = 0.5"),
+        "{engine}"
+    );
+    let (h, m) = maps(128, 3);
+    let input = PolicyInput {
+        disagreement: &h,
+        explored: &m,
+        yaw_rad: 1.0,
+    };
+    let scaled = policy.run(&input).unwrap();
+    let original = OnnxPolicy::load(&untrained(), 128).unwrap().run(&input).unwrap();
+    assert!((0.0..=1.0).contains(&scaled.goal.u), "{scaled:?}");
+    assert_ne!(scaled.goal, original.goal, "tract ran the changed graph");
+    std::fs::remove_dir_all(&dir).unwrap();
 }
