@@ -16,7 +16,6 @@ import re
 import signal
 import struct
 import subprocess
-import sys
 import threading
 import time
 from collections import Counter, defaultdict
@@ -98,6 +97,7 @@ class FoxgloveClient(threading.Thread):
         async with websockets.connect(uri, subprotocols=["foxglove.sdk.v1"], max_size=None) as ws:
             assert ws.subprotocol == "foxglove.sdk.v1"
             subscriptions = {}
+            retries = 0
             while not self.stop.is_set():
                 try:
                     frame = await asyncio.wait_for(ws.recv(), 0.2)
@@ -115,6 +115,19 @@ class FoxgloveClient(threading.Thread):
                             subscriptions[sid] = channel
                             subscribe.append({"id": sid, "channelId": channel["id"]})
                         await ws.send(json.dumps({"op": "subscribe", "subscriptions": subscribe}))
+                    elif op["op"] == "status" and op["message"].startswith("Unknown channel ID: "):
+                        # A channel created while this client connected can be advertised before the server
+                        # accepts subscriptions to it (1 run in 8 lost every colour image so): ask again.
+                        channel_id = int(op["message"].rsplit(" ", 1)[1])
+                        again = [
+                            {"id": sid, "channelId": c["id"]}
+                            for sid, c in subscriptions.items()
+                            if c["id"] == channel_id
+                        ]
+                        if again and retries < 20:
+                            retries += 1
+                            await asyncio.sleep(0.05)
+                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": again}))
                     continue
                 assert frame[0] == 1, f"binary opcode {frame[0]}"
                 sid, log_time = struct.unpack_from("<IQ", frame, 1)
@@ -154,9 +167,9 @@ def robot(lookaround_bin, tmp_path_factory, lcm_py_types, udpm_urls):
     url = udpm_urls()
     tmp = tmp_path_factory.mktemp("robot")
     log = tmp / "robot.lcmlog"
-    logger = subprocess.Popen(
-        [str(Path(sys.executable).parent / "lcm-logger"), f"--lcm-url={url}", "-q", str(log)]
-    )
+    # The real lcm-logger, not the venv's Python wrapper: the wrapper runs it as a child, so a signal to the
+    # wrapper ended the wrapper and left the logger running after the tests.
+    logger = subprocess.Popen([str(Path(lcm.LCM_BIN_DIR) / "lcm-logger"), f"--lcm-url={url}", "-q", str(log)])
     bridge = subprocess.Popen(
         [str(lookaround_bin), "foxglove", "--url", url, "--bind", "127.0.0.1:0", "--seconds", "60"],
         stdout=subprocess.PIPE,
