@@ -64,13 +64,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .seconds
         .map(|s| started + Duration::from_secs_f64(s.max(0.0)));
     while !stop.load(Ordering::Relaxed) {
-        let now = Instant::now();
-        if deadline.is_some_and(|d| now >= d) {
+        let Some(wait) = super::next_wait(deadline) else {
             break;
-        }
-        let wait = deadline
-            .map_or(Duration::from_millis(200), |d| d.saturating_duration_since(now))
-            .min(Duration::from_millis(200));
+        };
         match subscription.recv_timeout(wait) {
             Ok(message) => {
                 let log_time_ns = u64::try_from(message.recv_time_us)

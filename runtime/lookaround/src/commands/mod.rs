@@ -29,6 +29,18 @@ pub fn listen(
     Ok((lcm, subscription, url))
 }
 
+/// How long a listening loop waits for its next message: until `deadline` (`--seconds`), at most 200 ms so
+/// that it sees a stop flag soon. `None` once the deadline has passed.
+pub fn next_wait(deadline: Option<std::time::Instant>) -> Option<std::time::Duration> {
+    let now = std::time::Instant::now();
+    let step = std::time::Duration::from_millis(200);
+    match deadline {
+        Some(d) if now >= d => None,
+        Some(d) => Some(d.saturating_duration_since(now).min(step)),
+        None => Some(step),
+    }
+}
+
 /// A flag that SIGINT and SIGTERM set: the long-running subcommands stop cleanly at their next check of it.
 pub fn stop_on_signals() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
     use anyhow::Context as _;

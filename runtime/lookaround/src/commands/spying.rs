@@ -51,13 +51,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let mut next_table = started + Duration::from_secs(1);
     let mut out = std::io::stdout().lock();
     loop {
-        let now = Instant::now();
-        if deadline.is_some_and(|d| now >= d) || args.count.is_some_and(|c| seen >= c) {
-            break;
-        }
-        let wait = deadline
-            .map_or(Duration::from_millis(200), |d| d.saturating_duration_since(now))
-            .min(Duration::from_millis(200));
+        let wait = match super::next_wait(deadline) {
+            Some(wait) if args.count.is_none_or(|c| seen < c) => wait,
+            _ => break,
+        };
         match subscription.recv_timeout(wait) {
             Ok(message) => {
                 seen += 1;
