@@ -99,6 +99,24 @@ pub fn floor_i64(x: f64) -> i64 {
     if (i as f64) > x { i.saturating_sub(1) } else { i }
 }
 
+/// `1.5 · 2^52`: adding it to an `f64` of magnitude below 2^51 rounds it to an integer held in the sum's low
+/// mantissa bits.
+const ROUND_MAGIC: f64 = 6_755_399_441_055_744.0;
+
+/// `x.floor()` as an `i32` for `x` within the `i32` range, by the magic-number rounding: additions, a compare and
+/// the sum's low bits, where `as` would be a conversion plus saturation checks — and all of it vectorises on
+/// baseline x86-64 (no SSE4.1 floor). Equal to `floor_i64(x) as i32` for every `x` in `[-2^31, 2^31)` (test).
+#[inline(always)]
+pub fn floor_i32_in_range(x: f64) -> i32 {
+    let y = x + ROUND_MAGIC;
+    // The rounded integer as an f64 (exact) and as the sum's low 32 bits (two's complement).
+    let rounded = y - ROUND_MAGIC;
+    (y.to_bits() as i32).wrapping_sub(i32::from(rounded > x))
+}
+
+/// Sampled pixels lifted per call of [`Lifter::row_keys`]: its scratch lives on the stack.
+pub const ROW_CHUNK: usize = 64;
+
 /// Per-frame constants for lifting pixels to world points.
 #[derive(Debug, Clone)]
 pub struct Lifter {
@@ -163,6 +181,72 @@ impl Lifter {
         };
         let dir = self.r0 * column + row_base;
         Some(self.t + dir * z)
+    }
+
+    /// Voxel keys of a run of one row's pixels, sampled every `stride` from the first and at most
+    /// [`ROW_CHUNK`] of them, in column order, each dropped when its mask byte is 0, its depth out of range, or
+    /// its key equal to the previous one kept (`last`, updated): the lifter's per-pixel loop in three passes
+    /// without branches (gather the valid samples; their keys, which vectorise; drop repeats). `mask`, `depth`
+    /// and `columns` (the columns' terms, [`Lifter::column_terms`]) cover the same run of pixels; `row_base` as
+    /// [`Lifter::row_base`]; `inv` is 1 / voxel size. Writes the kept keys to the front of `out` and returns how
+    /// many. Keys are the floors of [`Lifter::point`] · `inv`, bit for bit; a coordinate beyond the `i32` range
+    /// saturates (beyond any block, so the voxel update drops and counts it).
+    #[allow(clippy::too_many_arguments)] // the row's three slices, its stride and the lift's state
+    #[inline]
+    pub fn row_keys(
+        &self,
+        row_base: &Vector3<f64>,
+        mask: &[u8],
+        depth: &[u16],
+        columns: &[f64],
+        stride: usize,
+        inv: f64,
+        last: &mut [i32; 3],
+        out: &mut [[i32; 3]; ROW_CHUNK],
+    ) -> usize {
+        let len = mask.len().min(depth.len()).min(columns.len());
+        let count = len.div_ceil(stride.max(1)).min(ROW_CHUNK);
+        let (mask, depth, columns) = (&mask[..len], &depth[..len], &columns[..len]);
+        let mut zs = [0.0f64; ROW_CHUNK];
+        let mut terms = [0.0f64; ROW_CHUNK];
+        let mut n = 0;
+        for j in 0..count {
+            let i = j * stride;
+            let units = u32::from(depth[i]);
+            zs[n] = f64::from(units) * self.scale;
+            terms[n] = columns[i];
+            n += usize::from((mask[i] != 0) & (units > self.min_units) & (units < self.max_units));
+        }
+        let (lo, hi) = (-2_147_483_648.0, 2_147_483_647.0);
+        let mut keys = [[0i32; ROW_CHUNK]; 3];
+        let [kx, ky, kz] = &mut keys;
+        let (r0, b, t) = (&self.r0, row_base, &self.t);
+        for ((((z, column), kx), ky), kz) in zs[..n]
+            .iter()
+            .zip(&terms[..n])
+            .zip(&mut kx[..n])
+            .zip(&mut ky[..n])
+            .zip(&mut kz[..n])
+        {
+            // The same operations, in the same order, as `point`: dir = r0 · column + base; p = t + dir · z.
+            let (z, c) = (*z, *column);
+            *kx = floor_i32_in_range(((t.x + (r0.x * c + b.x) * z) * inv).clamp(lo, hi));
+            *ky = floor_i32_in_range(((t.y + (r0.y * c + b.y) * z) * inv).clamp(lo, hi));
+            *kz = floor_i32_in_range(((t.z + (r0.z * c + b.z) * z) * inv).clamp(lo, hi));
+        }
+        let mut len = 0;
+        for ((x, y), z) in kx[..n].iter().zip(&ky[..n]).zip(&kz[..n]) {
+            let key = [*x, *y, *z];
+            out[len] = key;
+            len += usize::from(key != *last);
+            *last = key;
+        }
+        len
+    }
+
+    /// `(u - cx) / fx` of every column `u` of the frame's depth image.
+    pub fn column_terms(&self) -> &[f64] {
+        &self.column_terms
     }
 
     /// Camera position in the world.
@@ -239,12 +323,86 @@ mod tests {
         }
     }
 
+    #[test]
+    fn floor_i32_in_range_equals_floor() {
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        let draws = (0..200_000).map(|i| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            // Uniform over the range, then near integers, then tiny.
+            let unit = (s >> 11) as f64 / (1u64 << 53) as f64;
+            match i % 3 {
+                0 => (unit - 0.5) * 4_294_967_295.0,
+                1 => ((unit - 0.5) * 2e4).round() + (unit - 0.5) * 1e-9,
+                _ => (unit - 0.5) * 1e-300,
+            }
+        });
+        let edges = [
+            -2_147_483_648.0,
+            -2_147_483_647.5,
+            2_147_483_646.5,
+            2_147_483_647.0,
+            -0.0,
+            0.0,
+            -0.5,
+            0.5,
+            -1.5,
+            2.5,
+            -1e-300,
+            0.999_999_999_999_999_9,
+        ];
+        for x in edges.into_iter().chain(draws) {
+            assert_eq!(floor_i32_in_range(x), floor_i64(x) as i32, "{x}");
+        }
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig {
             rng_seed: proptest::test_runner::RngSeed::Fixed(7),
             failure_persistence: None,
             ..ProptestConfig::default()
         })]
+
+        /// The chunked, branch-free row lift keeps exactly the keys of the per-pixel loop it replaced.
+        #[test]
+        fn row_keys_equal_the_per_pixel_loop(
+            yaw in -3.2f64..3.2,
+            pitch in -0.6f64..0.6,
+            tx in -1e3f64..1e3,
+            n in 0usize..=3 * ROW_CHUNK,
+            stride in 1usize..4,
+            seed in any::<u64>(),
+        ) {
+            let (w, h) = (3 * ROW_CHUNK as u32, 2u32);
+            let mut s = seed | 1;
+            let mut next = move || { s ^= s << 13; s ^= s >> 7; s ^= s << 17; s };
+            // Runs of equal depths, zeros, out-of-range units and a sparse mask.
+            let depth: Vec<u16> = (0..w * h).map(|_| match next() % 6 { 0 => 0, 1 => 65_535, _ => 1500 + (next() % 4) as u16 * 7 }).collect();
+            let mask: Vec<u8> = (0..n).map(|_| u8::from(next() % 4 != 0)).collect();
+            let k = PinholeIntrinsics { fx: 50.0, fy: 50.0, cx: 95.5, cy: 1.0 };
+            let image = DepthImage { width: w, height: h, metres_per_unit: 0.001, depth: &depth };
+            let pose = Isometry3::new(Vector3::new(tx, -0.5 * tx, 1.2), Vector3::new(pitch, 0.1, yaw));
+            let lifter = Lifter::new(&pose, k, &image, 0.1, 15.0);
+            let inv = 1.0 / 0.05;
+            let base = lifter.row_base(1);
+            let row = &depth[w as usize..][..n];
+            let mut expected = Vec::new();
+            let mut last = [i32::MIN; 3];
+            for u in (0..n).step_by(stride).take(ROW_CHUNK) {
+                let Some(p) = lifter.point(&base, u as u32, row[u]).filter(|_| mask[u] != 0) else { continue };
+                let key = [floor_i64(p.x * inv) as i32, floor_i64(p.y * inv) as i32, floor_i64(p.z * inv) as i32];
+                if key != last {
+                    expected.push(key);
+                    last = key;
+                }
+            }
+            let (mut last, mut out) = ([i32::MIN; 3], [[0; 3]; ROW_CHUNK]);
+            let columns = &lifter.column_terms()[..n];
+            let kept = lifter.row_keys(&base, &mask, row, columns, stride, inv, &mut last, &mut out);
+            prop_assert_eq!(&out[..kept], &expected[..]);
+            prop_assert_eq!(last, expected.last().copied().unwrap_or([i32::MIN; 3]));
+        }
 
         #[test]
         fn erosion_equals_the_definition(

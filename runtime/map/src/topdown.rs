@@ -2,7 +2,7 @@
 //! coverage). Both cover a fixed square allocated once; whatever falls outside is ignored and counted.
 
 use crate::bytes::HeapBytes;
-use crate::lift::floor_i64;
+use crate::lift::{floor_i32_in_range, floor_i64};
 use crate::voxels::NONE;
 
 /// Explored cell states.
@@ -18,6 +18,25 @@ pub const COLUMN_FIXED_BYTES: usize = 1 + 4 + 2 + 4 + 1 + 4;
 /// Bytes per object entry of a column (object slot u32 + voxel count u32).
 pub const COLUMN_ENTRY_BYTES: usize = 8;
 
+/// `floor((x - min) / cell)`, exactly as the division gives it, from the product with `inv` = 1 / `cell`: the
+/// map asks this for every lifted key and every step of every free-space ray, and a division costs several
+/// products. The product and the quotient differ by at most ~3.3e-16 of their size, so below 1e9 cells their
+/// floors can differ only within 1e-6 of an integer; there (and for anything non-finite or farther) the
+/// division decides. Equal to the division's floor for every input (test).
+#[inline]
+pub fn cell_index(x: f64, min: f64, cell: f64, inv: f64) -> i64 {
+    let d = x - min;
+    let q = d * inv;
+    if q.abs() < 1e9 {
+        let f = floor_i32_in_range(q);
+        let frac = q - f64::from(f);
+        if (1e-6..=1.0 - 1e-6).contains(&frac) {
+            return i64::from(f);
+        }
+    }
+    floor_i64(d / cell)
+}
+
 /// Top-down columns at the policy's resolution: which objects have voxels in each, and the cached H.
 #[derive(Debug)]
 pub struct ColumnGrid {
@@ -27,6 +46,8 @@ pub struct ColumnGrid {
     pub cell_m: f64,
     /// World x, y of the grid's min corner, metres.
     pub min_xy_m: [f64; 2],
+    /// `1 / cell_m`, for [`cell_index`].
+    inv_cell: f64,
     per: usize,
     entry_object: Vec<u32>,
     entry_voxels: Vec<u32>,
@@ -54,6 +75,7 @@ impl ColumnGrid {
             side,
             cell_m,
             min_xy_m: [centre_xy_m[0] - half, centre_xy_m[1] - half],
+            inv_cell: 1.0 / cell_m,
             per,
             entry_object: vec![NONE; n * per],
             entry_voxels: vec![0; n * per],
@@ -74,6 +96,7 @@ impl ColumnGrid {
             side: _,
             cell_m: _,
             min_xy_m: _,
+            inv_cell: _,
             per: _,
             entry_object,
             entry_voxels,
@@ -99,8 +122,8 @@ impl ColumnGrid {
     /// Column holding world point (x, y), if inside the grid.
     #[inline]
     pub fn column_of(&self, x_m: f64, y_m: f64) -> Option<u32> {
-        let i = floor_i64((x_m - self.min_xy_m[0]) / self.cell_m);
-        let j = floor_i64((y_m - self.min_xy_m[1]) / self.cell_m);
+        let i = cell_index(x_m, self.min_xy_m[0], self.cell_m, self.inv_cell);
+        let j = cell_index(y_m, self.min_xy_m[1], self.cell_m, self.inv_cell);
         let side = self.side as i64;
         (i >= 0 && j >= 0 && i < side && j < side).then(|| (j * side + i) as u32)
     }
@@ -189,6 +212,8 @@ pub struct ExploredGrid {
     pub cell_m: f64,
     /// World x, y of the min corner, metres.
     pub min_xy_m: [f64; 2],
+    /// `1 / cell_m`, for [`cell_index`].
+    inv_cell: f64,
     /// Cell states.
     pub state: Vec<u8>,
     /// Cells that are FREE or OCCUPIED.
@@ -202,6 +227,7 @@ impl ExploredGrid {
             side,
             cell_m,
             min_xy_m,
+            inv_cell: 1.0 / cell_m,
             state: vec![UNKNOWN; side * side],
             known: 0,
         }
@@ -213,6 +239,7 @@ impl ExploredGrid {
             side: _,
             cell_m: _,
             min_xy_m: _,
+            inv_cell: _,
             state,
             known: _,
         } = self;
@@ -222,8 +249,8 @@ impl ExploredGrid {
     /// Cell index of world point (x, y), if inside.
     #[inline]
     pub fn cell_of(&self, x_m: f64, y_m: f64) -> Option<usize> {
-        let i = floor_i64((x_m - self.min_xy_m[0]) / self.cell_m);
-        let j = floor_i64((y_m - self.min_xy_m[1]) / self.cell_m);
+        let i = cell_index(x_m, self.min_xy_m[0], self.cell_m, self.inv_cell);
+        let j = cell_index(y_m, self.min_xy_m[1], self.cell_m, self.inv_cell);
         let side = self.side as i64;
         (i >= 0 && j >= 0 && i < side && j < side).then(|| (j * side + i) as usize)
     }
@@ -240,5 +267,60 @@ impl ExploredGrid {
             self.known += 1;
         }
         was_unknown
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cell_index_equals_the_division() {
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let mut unit = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for cell in [0.05, 0.1, 0.2, 0.3, 1.0 / 3.0, 0.07, 25.6 / 128.0] {
+            let inv = 1.0 / cell;
+            for min in [-12.8, -12.800_000_000_000_001, 0.0, -1000.3] {
+                // Exactly on cell edges as the product and the sum round them, next to them, and anywhere.
+                for k in -3000i32..3000 {
+                    let edge = min + f64::from(k) * cell;
+                    for x in [edge, edge.next_up(), edge.next_down(), edge + 1e-9, edge - 1e-9] {
+                        assert_eq!(
+                            cell_index(x, min, cell, inv),
+                            floor_i64((x - min) / cell),
+                            "{x} {min} {cell}"
+                        );
+                    }
+                }
+                for _ in 0..20_000 {
+                    let x = min + (unit() - 0.3) * 400.0;
+                    assert_eq!(
+                        cell_index(x, min, cell, inv),
+                        floor_i64((x - min) / cell),
+                        "{x} {min} {cell}"
+                    );
+                }
+            }
+        }
+        for x in [
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            1e300,
+            -1e300,
+            5e7,
+            -5e7,
+        ] {
+            assert_eq!(
+                cell_index(x, -12.8, 0.05, 20.0),
+                floor_i64((x + 12.8) / 0.05),
+                "{x}"
+            );
+        }
     }
 }

@@ -11,7 +11,7 @@ use crate::input::{
     Detection, DetectionDrops, DropReason, Frame, MAX_TRANSLATION_M, drop_reason, validate_detection,
     validate_frame, validate_pose, validate_scores,
 };
-use crate::lift::{Lifter, erode, floor_i64};
+use crate::lift::{Lifter, ROW_CHUNK, erode};
 use crate::voxels::{BLOCK_VOXELS, EMPTY, MAX_BLOCK_COORD, NONE, split_key};
 
 /// What one call to [`SemanticMap::fuse`] did and how long each stage took.
@@ -229,35 +229,32 @@ impl SemanticMap {
         );
         self.keys.clear();
         let inv = 1.0 / self.config.voxel_size_m;
-        let (w, h) = (m.width as usize, m.height as usize);
+        let (w, h, x0) = (m.width as usize, m.height as usize, m.x0 as usize);
+        let columns = &lifter.column_terms()[x0..x0 + w];
         let mut last = [i32::MIN; 3];
+        let mut chunk = [[0i32; 3]; ROW_CHUNK];
         for row in (0..h).step_by(stride) {
-            let v = m.y0 + row as u32;
-            let base = lifter.row_base(v);
+            let v = m.y0 as usize + row;
+            let base = lifter.row_base(v as u32);
             let mask_row = &self.eroded[row * w..(row + 1) * w];
-            let depth_row = &d.depth[v as usize * d.width as usize + m.x0 as usize..][..w];
-            for col in (0..w).step_by(stride) {
-                if mask_row[col] == 0 {
-                    continue;
-                }
-                let Some(p) = lifter.point(&base, m.x0 + col as u32, depth_row[col]) else {
-                    continue;
-                };
-                let key = [
-                    floor_i64(p.x * inv) as i32,
-                    floor_i64(p.y * inv) as i32,
-                    floor_i64(p.z * inv) as i32,
-                ];
-                if key != last {
-                    if self.keys.len() == self.keys.capacity() {
-                        // Odd box sizes can give a few more samples than max_image_pixels / stride²; the scratch
-                        // stays as allocated and the rest is counted as dropped.
-                        self.lift_overflow += 1;
-                        continue;
-                    }
-                    self.keys.push(key);
-                    last = key;
-                }
+            let depth_row = &d.depth[v * d.width as usize + x0..][..w];
+            for start in (0..w).step_by(ROW_CHUNK * stride) {
+                let span = start..(start + ROW_CHUNK * stride).min(w);
+                let kept = lifter.row_keys(
+                    &base,
+                    &mask_row[span.clone()],
+                    &depth_row[span.clone()],
+                    &columns[span],
+                    stride,
+                    inv,
+                    &mut last,
+                    &mut chunk,
+                );
+                // Odd box sizes can give a few more samples than max_image_pixels / stride²; the scratch stays as
+                // allocated and the keys that do not fit are counted as dropped.
+                let fit = kept.min(self.keys.capacity() - self.keys.len());
+                self.keys.extend_from_slice(&chunk[..fit]);
+                self.lift_overflow += (kept - fit) as u64;
             }
         }
     }
