@@ -285,7 +285,7 @@ mod tests {
         };
         for cell in [0.05, 0.1, 0.2, 0.3, 1.0 / 3.0, 0.07, 25.6 / 128.0] {
             let inv = 1.0 / cell;
-            for min in [-12.8, -12.800_000_000_000_001, 0.0, -1000.3] {
+            for min in [-12.8, (-12.8f64).next_down(), 0.0, -1000.3] {
                 // Exactly on cell edges as the product and the sum round them, next to them, and anywhere.
                 for k in -3000i32..3000 {
                     let edge = min + f64::from(k) * cell;
