@@ -7,7 +7,10 @@ use crate::input::{DepthImage, MaskView, PinholeIntrinsics};
 /// Erodes `mask` with a `size`×`size` square into `out` (box-sized). Pixels outside the image count as set
 /// (OpenCV's default border for `erode`), pixels inside the image but outside the box as unset. Only box rows
 /// `0, row_stride, 2·row_stride, …` of `out` are computed (the rows the lifter samples); the others are 0.
-/// Both passes are AND-ing of shifted byte slices (the compiler vectorises them); `hpass` is box-sized scratch.
+/// The square is separable and its border rule too (a window's centre is in the box, so a row or column of it
+/// that leaves the box inside the image holds an unset pixel): each sampled row is the vertical AND of its
+/// window's rows into `row` (box-wide scratch), then the horizontal AND of that, both over shifted byte
+/// slices, which the compiler vectorises.
 pub fn erode(
     mask: &MaskView<'_>,
     image_w: u32,
@@ -15,7 +18,7 @@ pub fn erode(
     size: u32,
     row_stride: usize,
     out: &mut Vec<u8>,
-    hpass: &mut Vec<u8>,
+    row: &mut Vec<u8>,
 ) {
     let (w, h) = (mask.width as usize, mask.height as usize);
     out.clear();
@@ -26,21 +29,35 @@ pub fn erode(
     let r = (size / 2) as usize;
     let (x0, y0) = (mask.x0 as usize, mask.y0 as usize);
     let (iw, ih) = (image_w as usize, image_h as usize);
-    hpass.clear();
-    hpass.extend(mask.data.iter().map(|v| u8::from(*v != 0)));
     out.resize(w * h, 0);
-    // Horizontal: out = AND over the columns i-d and i+d, d = 1..=r, of the row (written into `out`, then swapped
-    // in the vertical pass's role as its source).
-    for row in 0..h {
-        let src = &hpass[row * w..(row + 1) * w];
-        let dst = &mut out[row * w..(row + 1) * w];
-        dst.copy_from_slice(src);
+    row.clear();
+    row.resize(w, 0);
+    let set = |v: &u8| u8::from(*v != 0);
+    for y in (0..h).step_by(row_stride.max(1)) {
+        // A window row outside the box but inside the image unsets the whole row.
+        let above_unset = y < r && y0 > 0;
+        let below_unset = y + r >= h && y0 + h < ih;
+        if above_unset || below_unset {
+            continue;
+        }
+        let first = y.saturating_sub(r);
+        let last = (y + r).min(h - 1);
+        for (acc, v) in row.iter_mut().zip(&mask.data[first * w..(first + 1) * w]) {
+            *acc = set(v);
+        }
+        for o in first + 1..=last {
+            for (acc, v) in row.iter_mut().zip(&mask.data[o * w..(o + 1) * w]) {
+                *acc &= set(v);
+            }
+        }
+        let dst = &mut out[y * w..(y + 1) * w];
+        dst.copy_from_slice(row);
         for d in 1..=r {
             if d < w {
-                for (o, s) in dst[d..].iter_mut().zip(&src[..w - d]) {
+                for (o, s) in dst[d..].iter_mut().zip(&row[..w - d]) {
                     *o &= *s;
                 }
-                for (o, s) in dst[..w - d].iter_mut().zip(&src[d..]) {
+                for (o, s) in dst[..w - d].iter_mut().zip(&row[d..]) {
                     *o &= *s;
                 }
             }
@@ -54,36 +71,6 @@ pub fn erode(
             for (i, o) in dst.iter_mut().enumerate().skip(start) {
                 if x0 + i + d < iw {
                     *o = 0;
-                }
-            }
-        }
-    }
-    std::mem::swap(out, hpass);
-    out.clear();
-    out.resize(w * h, 0);
-    // Vertical, only on sampled rows: AND of the horizontally eroded rows y-d and y+d, d = 1..=r.
-    for row in (0..h).step_by(row_stride.max(1)) {
-        let dst = &mut out[row * w..(row + 1) * w];
-        dst.copy_from_slice(&hpass[row * w..(row + 1) * w]);
-        for d in 1..=r {
-            for other in [row.checked_sub(d), Some(row + d)] {
-                match other {
-                    Some(o) if o < h => {
-                        for (v, s) in dst.iter_mut().zip(&hpass[o * w..(o + 1) * w]) {
-                            *v &= *s;
-                        }
-                    }
-                    // Outside the box: unset when inside the image, ignored when outside it.
-                    Some(o) => {
-                        if y0 + o < ih {
-                            dst.fill(0);
-                        }
-                    }
-                    None => {
-                        if y0 + row >= d {
-                            dst.fill(0);
-                        }
-                    }
                 }
             }
         }
@@ -320,6 +307,40 @@ mod tests {
             f64::NAN,
         ] {
             assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
+    }
+
+    /// A full mask's erosion is decided by the border rules alone: every box of a small image, every size.
+    #[test]
+    fn erosion_of_a_full_mask_follows_the_border_rules() {
+        let (iw, ih) = (9u32, 8u32);
+        let (mut out, mut scratch) = (Vec::new(), Vec::new());
+        for (x0, y0) in (0..iw).flat_map(|x| (0..ih).map(move |y| (x, y))) {
+            for (w, h) in (1..=iw - x0).flat_map(|w| (1..=ih - y0).map(move |h| (w, h))) {
+                let data = vec![1u8; (w * h) as usize];
+                let mask = MaskView {
+                    x0,
+                    y0,
+                    width: w,
+                    height: h,
+                    data: &data,
+                };
+                for (size, stride) in [3u32, 5, 7]
+                    .into_iter()
+                    .flat_map(|s| (1usize..=3).map(move |t| (s, t)))
+                {
+                    erode(&mask, iw, ih, size, stride, &mut out, &mut scratch);
+                    let expected = reference(&mask, iw, ih, size);
+                    for row in (0..h as usize).step_by(stride) {
+                        let span = row * w as usize..(row + 1) * w as usize;
+                        assert_eq!(
+                            &out[span.clone()],
+                            &expected[span],
+                            "box {x0},{y0} {w}x{h}, size {size}, row {row}"
+                        );
+                    }
+                }
+            }
         }
     }
 

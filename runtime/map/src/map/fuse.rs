@@ -225,7 +225,7 @@ impl SemanticMap {
             self.config.erosion_px,
             stride,
             &mut self.eroded,
-            &mut self.hpass,
+            &mut self.erode_row,
         );
         self.keys.clear();
         let inv = 1.0 / self.config.voxel_size_m;

@@ -14,7 +14,7 @@ impl SemanticMap {
             columns,
             explored,
             eroded,
-            hpass,
+            erode_row,
             keys,
             touched,
             changed,
@@ -41,7 +41,7 @@ impl SemanticMap {
             + columns.reserved_bytes()
             + explored.reserved_bytes()
             + eroded.heap_bytes()
-            + hpass.heap_bytes()
+            + erode_row.heap_bytes()
             + keys.heap_bytes()
             + touched.heap_bytes()
             + changed.heap_bytes()
