@@ -68,9 +68,37 @@ impl Material {
     /// The albedo (0..1 per channel) at world point `p`.
     #[must_use]
     pub fn albedo(&self, p: [f64; 3]) -> [f32; 3] {
-        let base = self.rgb.map(|c| f32::from(c) / 255.0);
-        let accent = self.accent_rgb.map(|c| f32::from(c) / 255.0);
-        let inv = 1.0 / self.pattern_scale_m.max(1e-3);
+        self.prepare().albedo(p)
+    }
+
+    /// The material with its colours and pattern frequency computed once, for a renderer that asks its
+    /// albedo at every pixel (the seven divisions would be most of the cost).
+    #[must_use]
+    pub fn prepare(&self) -> PreparedMaterial {
+        PreparedMaterial {
+            base: self.rgb.map(|c| f32::from(c) / 255.0),
+            accent: self.accent_rgb.map(|c| f32::from(c) / 255.0),
+            inv_scale: 1.0 / self.pattern_scale_m.max(1e-3),
+            pattern: self.pattern,
+        }
+    }
+}
+
+/// A [`Material`] ready for per-pixel albedo: the same values, computed once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PreparedMaterial {
+    base: [f32; 3],
+    accent: [f32; 3],
+    inv_scale: f64,
+    pattern: Pattern,
+}
+
+impl PreparedMaterial {
+    /// The albedo (0..1 per channel) at world point `p`, as [`Material::albedo`].
+    #[must_use]
+    #[inline]
+    pub fn albedo(&self, p: [f64; 3]) -> [f32; 3] {
+        let (base, accent, inv) = (self.base, self.accent, self.inv_scale);
         match self.pattern {
             Pattern::Plain => base,
             Pattern::Stripes => {
@@ -309,6 +337,63 @@ pub fn hsv(hue_deg: f64, s: f64, v: f64) -> [u8; 3] {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
+    /// The prepared albedo is the per-call formula it replaced (colours and frequency once per material),
+    /// bit for bit, for every pattern at points on and off the pattern's cell edges.
+    #[test]
+    fn the_prepared_albedo_is_the_per_call_formula() {
+        let per_call = |m: &Material, p: [f64; 3]| -> [f32; 3] {
+            let base = m.rgb.map(|c| f32::from(c) / 255.0);
+            let accent = m.accent_rgb.map(|c| f32::from(c) / 255.0);
+            let inv = 1.0 / m.pattern_scale_m.max(1e-3);
+            let cell = p.map(|c| floor_i64(c * inv));
+            match m.pattern {
+                Pattern::Plain => base,
+                Pattern::Stripes => {
+                    if cell[2] & 1 == 0 {
+                        base
+                    } else {
+                        accent
+                    }
+                }
+                Pattern::Checker => {
+                    if (cell[0] + cell[1] + cell[2]) & 1 == 0 {
+                        base
+                    } else {
+                        accent
+                    }
+                }
+                Pattern::Speckle => {
+                    let f = 0.8 + 0.4 * rng::unit(rng::hash(&cell.map(|c| c as u64))) as f32;
+                    base.map(|c| (c * f).min(1.0))
+                }
+            }
+        };
+        let mut r = Rng::new(11);
+        for i in 0..4000 {
+            let m = Material {
+                rgb: [r.int(0, 255) as u8, r.int(0, 255) as u8, r.int(0, 255) as u8],
+                accent_rgb: [r.int(0, 255) as u8, r.int(0, 255) as u8, r.int(0, 255) as u8],
+                pattern: [
+                    Pattern::Plain,
+                    Pattern::Stripes,
+                    Pattern::Checker,
+                    Pattern::Speckle,
+                ][i % 4],
+                pattern_scale_m: [0.0, 0.07, 0.1, 0.35][i / 4 % 4],
+            };
+            let p = [r.range(-20.0, 20.0), r.range(-20.0, 20.0), r.range(0.0, 3.0)];
+            let edge = p.map(|c| (c / 0.1).round() * 0.1);
+            for q in [p, edge] {
+                assert_eq!(
+                    m.prepare().albedo(q).map(f32::to_bits),
+                    per_call(&m, q).map(f32::to_bits),
+                    "{m:?} {q:?}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn floor_and_round_without_libm_are_std_s_own() {
@@ -357,7 +442,6 @@ mod tests {
             );
         }
     }
-    use super::*;
 
     #[test]
     fn domains_change_colour_not_determinism() {

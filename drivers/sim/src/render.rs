@@ -11,7 +11,7 @@
 //! pixel count and the *amodal* pixel count (pixels the object would cover with nothing in front),
 //! which the detector needs for its visible fraction.
 
-use crate::appearance::{Material, StructureAppearance, round_f64};
+use crate::appearance::{PreparedMaterial, round_f64};
 use crate::camera::{CameraConfig, Intrinsics};
 use crate::geometry::{Pose2, PreparedFootprint};
 use crate::rng;
@@ -76,7 +76,7 @@ struct Solid {
     z1: f64,
     /// 0 for walls, otherwise the object's instance id.
     owner: u16,
-    material: Material,
+    material: PreparedMaterial,
 }
 
 /// One image column's horizontal ray and its visible spans `spans[start..end]`.
@@ -104,7 +104,8 @@ struct SpanHit {
 #[derive(Debug, Clone)]
 pub struct Renderer {
     solids: Vec<Solid>,
-    structure: StructureAppearance,
+    floor: PreparedMaterial,
+    ceiling: PreparedMaterial,
     wall_height_m: f64,
     ambient: f32,
     light_dir: [f64; 3],
@@ -131,7 +132,7 @@ impl Renderer {
                 z0: w.z0_m,
                 z1: w.z1_m,
                 owner: 0,
-                material: scene.structure.wall,
+                material: scene.structure.wall.prepare(),
             })
             .collect();
         for o in &scene.objects {
@@ -145,7 +146,7 @@ impl Renderer {
                     z0: p.prism.z0_m,
                     z1: p.prism.z1_m,
                     owner: o.instance_id,
-                    material,
+                    material: material.prepare(),
                 });
             }
         }
@@ -154,7 +155,8 @@ impl Renderer {
             .max(1e-9);
         Self {
             solids,
-            structure: scene.structure,
+            floor: scene.structure.floor.prepare(),
+            ceiling: scene.structure.ceiling.prepare(),
             wall_height_m: scene.wall_height_m,
             ambient: ambient.clamp(0.0, 1.0) as f32,
             light_dir: light_dir.map(|c| c / n),
@@ -289,8 +291,8 @@ impl Renderer {
                 let world = [cam[0] + best * dir[0], cam[1] + best * dir[1], hc - best * y];
                 let (material, owner) = match hit {
                     Some(j) => (&self.solids[col[j].solid as usize].material, col[j].owner),
-                    None if nz > 0.0 => (&self.structure.floor, 0),
-                    None => (&self.structure.ceiling, 0),
+                    None if nz > 0.0 => (&self.floor, 0),
+                    None => (&self.ceiling, 0),
                 };
                 let albedo = material.albedo(world);
                 let lambert = (normal[0] * self.light_dir[0]
