@@ -72,6 +72,8 @@ pub struct InstancePixels {
 #[derive(Debug, Clone, Copy)]
 struct Solid {
     footprint: PreparedFootprint,
+    /// The footprint's bounding circle, grown by [`BOUND_MARGIN_M`]: centre and radius.
+    bound: ([f64; 2], f64),
     z0: f64,
     z1: f64,
     /// 0 for walls, otherwise the object's instance id.
@@ -120,6 +122,33 @@ pub struct Renderer {
 /// Nearest depth the ray caster reports (m).
 const NEAR_M: f64 = 0.01;
 
+/// How much the bounding circles that skip the exact ray test are grown (m): far more than any rounding of
+/// that test, so that a solid it would report is never skipped.
+const BOUND_MARGIN_M: f64 = 1e-3;
+
+/// Whether the ray `cam + t · dir` (`d2` = |dir|², `dn` = |dir|) can meet the circle `bound` at some
+/// t > [`NEAR_M`]: false when the circle is off the ray's line (|dir| × distance > |dir| × r) or its far
+/// side is behind NEAR_M. No division: a column asks it of every solid, and the exact test it spares
+/// takes two.
+#[inline]
+fn may_reach(bound: ([f64; 2], f64), cam: [f64; 2], dir: [f64; 2], d2: f64, dn: f64) -> bool {
+    let (c, r) = bound;
+    let (ex, ey) = (c[0] - cam[0], c[1] - cam[1]);
+    let cross = ex * dir[1] - ey * dir[0];
+    cross * cross <= r * r * d2 && ex * dir[0] + ey * dir[1] + r * dn > NEAR_M * d2
+}
+
+/// The bounding circle of a footprint, grown by [`BOUND_MARGIN_M`].
+fn bound_of(footprint: &PreparedFootprint) -> ([f64; 2], f64) {
+    match *footprint {
+        PreparedFootprint::Rect { center, half, .. } => (
+            center,
+            (half[0] * half[0] + half[1] * half[1]).sqrt() + BOUND_MARGIN_M,
+        ),
+        PreparedFootprint::Disk { center, radius } => (center, radius + BOUND_MARGIN_M),
+    }
+}
+
 impl Renderer {
     /// Prepares `scene` for rendering with lighting from its appearance domain.
     #[must_use]
@@ -129,6 +158,7 @@ impl Renderer {
             .iter()
             .map(|w| Solid {
                 footprint: w.footprint.prepare(),
+                bound: bound_of(&w.footprint.prepare()),
                 z0: w.z0_m,
                 z1: w.z1_m,
                 owner: 0,
@@ -143,6 +173,7 @@ impl Renderer {
                 };
                 solids.push(Solid {
                     footprint: p.prism.footprint.prepare(),
+                    bound: bound_of(&p.prism.footprint.prepare()),
                     z0: p.prism.z0_m,
                     z1: p.prism.z1_m,
                     owner: o.instance_id,
@@ -210,7 +241,12 @@ impl Renderer {
             let dir = [forward[0] + x * right[0], forward[1] + x * right[1]];
             let start = self.spans.len();
             self.column_start.push(start);
+            let d2 = dir[0] * dir[0] + dir[1] * dir[1];
+            let dn = d2.sqrt();
             for (i, s) in self.solids.iter().enumerate() {
+                if !may_reach(s.bound, cam, dir, d2, dn) {
+                    continue;
+                }
                 if let Some(sp) = s.footprint.span(cam, dir)
                     && sp.t_out > NEAR_M
                 {
@@ -414,5 +450,64 @@ impl Renderer {
                 };
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Footprint;
+    use crate::rng::Rng;
+
+    /// The bounding-circle test never skips a solid the exact test reports ahead of NEAR_M: random rectangles
+    /// and disks, rays through random points of them, grazing their corners and edges, and from inside.
+    #[test]
+    fn the_bound_skips_only_what_the_exact_test_would_drop() {
+        let mut r = Rng::new(5);
+        let (mut reported, mut skipped) = (0, 0);
+        for i in 0..200_000 {
+            let footprint = if i % 3 == 0 {
+                Footprint::Disk {
+                    cx_m: r.range(-8.0, 8.0),
+                    cy_m: r.range(-8.0, 8.0),
+                    radius_m: r.range(0.05, 1.5),
+                }
+            } else {
+                Footprint::Rect {
+                    cx_m: r.range(-8.0, 8.0),
+                    cy_m: r.range(-8.0, 8.0),
+                    hx_m: r.range(0.01, if i % 3 == 1 { 6.0 } else { 1.0 }),
+                    hy_m: r.range(0.01, 1.0),
+                    yaw_rad: r.range(-3.2, 3.2),
+                }
+            }
+            .prepare();
+            let cam = [r.range(-9.0, 9.0), r.range(-9.0, 9.0)];
+            let (c, radius) = bound_of(&footprint);
+            // Aim at the centre, a point near the bound's edge (grazing), or anywhere.
+            let a = r.range(0.0, std::f64::consts::TAU);
+            let rho = match i % 4 {
+                0 => 0.0,
+                1 | 2 => radius - BOUND_MARGIN_M * r.range(0.0, 1.5),
+                _ => r.range(0.0, 3.0 * radius),
+            };
+            let target = [c[0] + rho * a.cos(), c[1] + rho * a.sin()];
+            let scale = r.range(0.2, 3.0);
+            let dir = [(target[0] - cam[0]) * scale, (target[1] - cam[1]) * scale];
+            let d2 = dir[0] * dir[0] + dir[1] * dir[1];
+            let hit = footprint.span(cam, dir).is_some_and(|sp| sp.t_out > NEAR_M);
+            let may = may_reach((c, radius), cam, dir, d2, d2.sqrt());
+            assert!(
+                may || !hit,
+                "skipped a hit: {footprint:?} from {cam:?} along {dir:?}"
+            );
+            reported += usize::from(hit);
+            skipped += usize::from(!may);
+        }
+        // Both branches were exercised.
+        assert!(
+            reported > 10_000 && skipped > 10_000,
+            "{reported} hits, {skipped} skipped"
+        );
     }
 }
