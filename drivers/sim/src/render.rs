@@ -98,6 +98,9 @@ struct SpanHit {
     z1: f64,
     nx: f64,
     ny: f64,
+    /// [`Renderer::shade`] of a pixel of this column that sees the span's side (it does not depend on the
+    /// pixel's row), taken once here.
+    side_shade: f32,
     solid: u32,
     owner: u16,
 }
@@ -243,6 +246,7 @@ impl Renderer {
             self.column_start.push(start);
             let d2 = dir[0] * dir[0] + dir[1] * dir[1];
             let dn = d2.sqrt();
+            let norm = (dir[0] * dir[0] + dir[1] * dir[1] + 1.0).sqrt();
             for (i, s) in self.solids.iter().enumerate() {
                 if !may_reach(s.bound, cam, dir, d2, dn) {
                     continue;
@@ -257,6 +261,7 @@ impl Renderer {
                         z1: s.z1,
                         nx: sp.normal_in[0],
                         ny: sp.normal_in[1],
+                        side_shade: self.shade([sp.normal_in[0], sp.normal_in[1], 0.0], dir, 0.0, norm),
                         solid: i as u32,
                         owner: s.owner,
                     });
@@ -271,7 +276,6 @@ impl Renderer {
                 .map(|s| s.t_in.max(NEAR_M))
                 .fold(f64::INFINITY, f64::min);
             let visible_end = col.iter().position(|s| s.t_in > t_wall).unwrap_or(col.len());
-            let norm = (dir[0] * dir[0] + dir[1] * dir[1] + 1.0).sqrt();
             self.columns.push(Column {
                 start,
                 end: start + visible_end,
@@ -297,6 +301,7 @@ impl Renderer {
                 };
                 let mut hit: Option<usize> = None;
                 let mut normal = [0.0, 0.0, nz];
+                let mut side_shade = None;
                 for (j, s) in col.iter().enumerate() {
                     if s.t_in >= best {
                         break;
@@ -317,9 +322,11 @@ impl Renderer {
                         hit = Some(j);
                         if lo == s.t_in {
                             normal = [s.nx, s.ny, 0.0];
+                            side_shade = Some(s.side_shade);
                         } else {
                             nz = if y > 0.0 { 1.0 } else { -1.0 };
                             normal = [0.0, 0.0, nz];
+                            side_shade = None;
                         }
                     }
                 }
@@ -331,13 +338,7 @@ impl Renderer {
                     None => (&self.ceiling, 0),
                 };
                 let albedo = material.albedo(world);
-                let lambert = (normal[0] * self.light_dir[0]
-                    + normal[1] * self.light_dir[1]
-                    + normal[2] * self.light_dir[2])
-                    .max(0.0);
-                let head = ((normal[0] * dir[0] + normal[1] * dir[1] - normal[2] * y) / column.norm).abs();
-                let shade =
-                    self.ambient + (1.0 - self.ambient) * (0.55 * lambert as f32 + 0.45 * head as f32);
+                let shade = side_shade.unwrap_or_else(|| self.shade(normal, dir, y, column.norm));
                 for (out, a) in frame.rgb8[px * 3..px * 3 + 3].iter_mut().zip(albedo) {
                     *out = (a * shade * 255.0).clamp(0.0, 255.0) as u8;
                 }
@@ -356,6 +357,18 @@ impl Renderer {
         }
         self.amodal(&k, hc, pixels);
         self.encode_depth(camera, frame_index, frame);
+    }
+
+    /// Brightness of a surface of `normal` seen along column direction `dir` (`norm` = |(dir, 1)|) at row
+    /// height `y`: ambient plus Lambert and a headlight term. For a side (`normal[2]` = 0) the row does not
+    /// matter: `normal[2] · y` is ±0, which the absolute value forgets.
+    #[inline]
+    fn shade(&self, normal: [f64; 3], dir: [f64; 2], y: f64, norm: f64) -> f32 {
+        let lambert =
+            (normal[0] * self.light_dir[0] + normal[1] * self.light_dir[1] + normal[2] * self.light_dir[2])
+                .max(0.0);
+        let head = ((normal[0] * dir[0] + normal[1] * dir[1] - normal[2] * y) / norm).abs();
+        self.ambient + (1.0 - self.ambient) * (0.55 * lambert as f32 + 0.45 * head as f32)
     }
 
     /// Counts, per visible object, the pixels it would cover with nothing in front.
