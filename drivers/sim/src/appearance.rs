@@ -65,12 +65,6 @@ pub(crate) fn round_f64(x: f64) -> f64 {
 }
 
 impl Material {
-    /// The albedo (0..1 per channel) at world point `p`.
-    #[must_use]
-    pub fn albedo(&self, p: [f64; 3]) -> [f32; 3] {
-        self.prepare().albedo(p)
-    }
-
     /// The material with its colours and pattern frequency computed once, for a renderer that asks its
     /// albedo at every pixel (the seven divisions would be most of the cost).
     #[must_use]
@@ -94,7 +88,8 @@ pub struct PreparedMaterial {
 }
 
 impl PreparedMaterial {
-    /// The albedo (0..1 per channel) at world point `p`, as [`Material::albedo`].
+    /// The albedo (0..1 per channel) at world point `p` (the pattern of [`Pattern`] in the colours of the
+    /// [`Material`]).
     #[must_use]
     #[inline]
     pub fn albedo(&self, p: [f64; 3]) -> [f32; 3] {

@@ -96,8 +96,6 @@ struct SpanHit {
     t_out: f64,
     z0: f64,
     z1: f64,
-    nx: f64,
-    ny: f64,
     /// [`Renderer::shade`] of a pixel of this column that sees the span's side (it does not depend on the
     /// pixel's row), taken once here.
     side_shade: f32,
@@ -132,9 +130,10 @@ const BOUND_MARGIN_M: f64 = 1e-3;
 /// Whether the ray `cam + t · dir` (`d2` = |dir|², `dn` = |dir|) can meet the circle `bound` at some
 /// t > [`NEAR_M`]: false when the circle is off the ray's line (|dir| × distance > |dir| × r) or its far
 /// side is behind NEAR_M. No division: a column asks it of every solid, and the exact test it spares
-/// takes two.
+/// takes two. `dir` must not be zero (a column's is at least a unit vector).
 #[inline]
 fn may_reach(bound: ([f64; 2], f64), cam: [f64; 2], dir: [f64; 2], d2: f64, dn: f64) -> bool {
+    debug_assert!(d2 > 0.0, "a ray needs a direction");
     let (c, r) = bound;
     let (ex, ey) = (c[0] - cam[0], c[1] - cam[1]);
     let cross = ex * dir[1] - ey * dir[0];
@@ -159,13 +158,16 @@ impl Renderer {
         let mut solids: Vec<Solid> = scene
             .walls
             .iter()
-            .map(|w| Solid {
-                footprint: w.footprint.prepare(),
-                bound: bound_of(&w.footprint.prepare()),
-                z0: w.z0_m,
-                z1: w.z1_m,
-                owner: 0,
-                material: scene.structure.wall.prepare(),
+            .map(|w| {
+                let footprint = w.footprint.prepare();
+                Solid {
+                    footprint,
+                    bound: bound_of(&footprint),
+                    z0: w.z0_m,
+                    z1: w.z1_m,
+                    owner: 0,
+                    material: scene.structure.wall.prepare(),
+                }
             })
             .collect();
         for o in &scene.objects {
@@ -174,9 +176,10 @@ impl Renderer {
                     PartRole::Main => o.appearance.main,
                     PartRole::Secondary => o.appearance.secondary,
                 };
+                let footprint = p.prism.footprint.prepare();
                 solids.push(Solid {
-                    footprint: p.prism.footprint.prepare(),
-                    bound: bound_of(&p.prism.footprint.prepare()),
+                    footprint,
+                    bound: bound_of(&footprint),
                     z0: p.prism.z0_m,
                     z1: p.prism.z1_m,
                     owner: o.instance_id,
@@ -259,8 +262,6 @@ impl Renderer {
                         t_out: sp.t_out,
                         z0: s.z0,
                         z1: s.z1,
-                        nx: sp.normal_in[0],
-                        ny: sp.normal_in[1],
                         side_shade: self.shade([sp.normal_in[0], sp.normal_in[1], 0.0], dir, 0.0, norm),
                         solid: i as u32,
                         owner: s.owner,
@@ -300,7 +301,7 @@ impl Renderer {
                     (f64::INFINITY, 0.0)
                 };
                 let mut hit: Option<usize> = None;
-                let mut normal = [0.0, 0.0, nz];
+                // Until a side is hit, the surface is horizontal: its normal is [0, 0, nz].
                 let mut side_shade = None;
                 for (j, s) in col.iter().enumerate() {
                     if s.t_in >= best {
@@ -321,11 +322,9 @@ impl Renderer {
                         best = lo;
                         hit = Some(j);
                         if lo == s.t_in {
-                            normal = [s.nx, s.ny, 0.0];
                             side_shade = Some(s.side_shade);
                         } else {
                             nz = if y > 0.0 { 1.0 } else { -1.0 };
-                            normal = [0.0, 0.0, nz];
                             side_shade = None;
                         }
                     }
@@ -338,7 +337,7 @@ impl Renderer {
                     None => (&self.ceiling, 0),
                 };
                 let albedo = material.albedo(world);
-                let shade = side_shade.unwrap_or_else(|| self.shade(normal, dir, y, column.norm));
+                let shade = side_shade.unwrap_or_else(|| self.shade([0.0, 0.0, nz], dir, y, column.norm));
                 for (out, a) in frame.rgb8[px * 3..px * 3 + 3].iter_mut().zip(albedo) {
                     *out = (a * shade * 255.0).clamp(0.0, 255.0) as u8;
                 }

@@ -408,3 +408,45 @@ fn column_ray_casting_matches_a_per_pixel_reference() {
         "{id_mismatch} of {compared} instance ids differ"
     );
 }
+
+/// Every byte of 180 frames (colour, depth with noise, instance ids, visible and amodal counts) in three scenes
+/// at three sizes, pinned by a hash: speed work on the renderer must leave pictures as they were. A change
+/// that means to alter them updates the value and says why in its commit. (Taken 2026-12-21 before the
+/// prepared materials, the bounding-circle skip and the per-span side shade, and unchanged by each.)
+#[test]
+fn frames_are_pinned_byte_for_byte() {
+    use lookaround_sim::robot::Action;
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for b in bytes {
+            hash ^= u64::from(*b);
+            hash = hash.wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for (seed, (w, h)) in [(0u64, (160, 120)), (7, (640, 480)), (1_100_001, (320, 240))] {
+        let config = SimConfig {
+            scene_seed: seed,
+            camera: CameraConfig::preset(CameraPreset::Habitat, w, h),
+            ..SimConfig::default()
+        };
+        let mut sim = Sim::new(config).unwrap();
+        for i in 0..60 {
+            sim.step(if i % 7 < 4 {
+                Action::MoveForward
+            } else {
+                Action::TurnLeft
+            });
+            let o = sim.observe();
+            eat(&o.frame.rgb8);
+            o.frame.depth_z16.iter().for_each(|d| eat(&d.to_le_bytes()));
+            o.frame.instance_id.iter().for_each(|d| eat(&d.to_le_bytes()));
+            o.pixels.amodal_px.iter().for_each(|d| eat(&d.to_le_bytes()));
+            o.pixels.visible_px.iter().for_each(|d| eat(&d.to_le_bytes()));
+        }
+    }
+    assert_eq!(
+        format!("{hash:016x}"),
+        "f82876afa245af72",
+        "the rendered frames changed"
+    );
+}

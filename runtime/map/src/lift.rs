@@ -101,6 +101,14 @@ pub fn floor_i32_in_range(x: f64) -> i32 {
     (y.to_bits() as i32).wrapping_sub(i32::from(rounded > x))
 }
 
+/// The voxel coordinate of `x` = a world coordinate / voxel size: its floor, saturating beyond the `i32` range
+/// (beyond every block, so the voxel update drops and counts it). Every voxel key of the crate is three of
+/// these: the lift's, the point path's and reconciliation's, so that all agree.
+#[inline(always)]
+pub fn voxel_coord(x: f64) -> i32 {
+    floor_i32_in_range(x.clamp(-2_147_483_648.0, 2_147_483_647.0))
+}
+
 /// Sampled pixels lifted per call of [`Lifter::row_keys`]: its scratch lives on the stack.
 pub const ROW_CHUNK: usize = 64;
 
@@ -176,8 +184,7 @@ impl Lifter {
     /// without branches (gather the valid samples; their keys, which vectorise; drop repeats). `mask`, `depth`
     /// and `columns` (the columns' terms, [`Lifter::column_terms`]) cover the same run of pixels; `row_base` as
     /// [`Lifter::row_base`]; `inv` is 1 / voxel size. Writes the kept keys to the front of `out` and returns how
-    /// many. Keys are the floors of [`Lifter::point`] · `inv`, bit for bit; a coordinate beyond the `i32` range
-    /// saturates (beyond any block, so the voxel update drops and counts it).
+    /// many. Keys are the [`voxel_coord`]s of [`Lifter::point`] · `inv`, bit for bit. `stride` ≥ 1.
     #[allow(clippy::too_many_arguments)] // the row's three slices, its stride and the lift's state
     #[inline]
     pub fn row_keys(
@@ -191,8 +198,9 @@ impl Lifter {
         last: &mut [i32; 3],
         out: &mut [[i32; 3]; ROW_CHUNK],
     ) -> usize {
+        debug_assert!(stride >= 1, "a stride of 0 samples nothing");
         let len = mask.len().min(depth.len()).min(columns.len());
-        let count = len.div_ceil(stride.max(1)).min(ROW_CHUNK);
+        let count = len.div_ceil(stride).min(ROW_CHUNK);
         let (mask, depth, columns) = (&mask[..len], &depth[..len], &columns[..len]);
         let mut zs = [0.0f64; ROW_CHUNK];
         let mut terms = [0.0f64; ROW_CHUNK];
@@ -204,7 +212,6 @@ impl Lifter {
             terms[n] = columns[i];
             n += usize::from((mask[i] != 0) & (units > self.min_units) & (units < self.max_units));
         }
-        let (lo, hi) = (-2_147_483_648.0, 2_147_483_647.0);
         let mut keys = [[0i32; ROW_CHUNK]; 3];
         let [kx, ky, kz] = &mut keys;
         let (r0, b, t) = (&self.r0, row_base, &self.t);
@@ -217,9 +224,9 @@ impl Lifter {
         {
             // The same operations, in the same order, as `point`: dir = r0 · column + base; p = t + dir · z.
             let (z, c) = (*z, *column);
-            *kx = floor_i32_in_range(((t.x + (r0.x * c + b.x) * z) * inv).clamp(lo, hi));
-            *ky = floor_i32_in_range(((t.y + (r0.y * c + b.y) * z) * inv).clamp(lo, hi));
-            *kz = floor_i32_in_range(((t.z + (r0.z * c + b.z) * z) * inv).clamp(lo, hi));
+            *kx = voxel_coord((t.x + (r0.x * c + b.x) * z) * inv);
+            *ky = voxel_coord((t.y + (r0.y * c + b.y) * z) * inv);
+            *kz = voxel_coord((t.z + (r0.z * c + b.z) * z) * inv);
         }
         let mut len = 0;
         for ((x, y), z) in kx[..n].iter().zip(&ky[..n]).zip(&kz[..n]) {
@@ -385,7 +392,8 @@ mod tests {
             ..ProptestConfig::default()
         })]
 
-        /// The chunked, branch-free row lift keeps exactly the keys of the per-pixel loop it replaced.
+        /// The chunked, branch-free row lift, driven chunk by chunk over two rows as the fusion drives it, keeps
+        /// exactly the keys of the per-pixel loop it replaced.
         #[test]
         fn row_keys_equal_the_per_pixel_loop(
             yaw in -3.2f64..3.2,
@@ -395,34 +403,40 @@ mod tests {
             stride in 1usize..4,
             seed in any::<u64>(),
         ) {
-            let (w, h) = (3 * ROW_CHUNK as u32, 2u32);
+            let (w, h) = (3 * ROW_CHUNK as u32, 3u32);
             let mut s = seed | 1;
             let mut next = move || { s ^= s << 13; s ^= s >> 7; s ^= s << 17; s };
             // Runs of equal depths, zeros, out-of-range units and a sparse mask.
             let depth: Vec<u16> = (0..w * h).map(|_| match next() % 6 { 0 => 0, 1 => 65_535, _ => 1500 + (next() % 4) as u16 * 7 }).collect();
-            let mask: Vec<u8> = (0..n).map(|_| u8::from(next() % 4 != 0)).collect();
+            let mask: Vec<u8> = (0..2 * n).map(|_| u8::from(next() % 4 != 0)).collect();
             let k = PinholeIntrinsics { fx: 50.0, fy: 50.0, cx: 95.5, cy: 1.0 };
             let image = DepthImage { width: w, height: h, metres_per_unit: 0.001, depth: &depth };
             let pose = Isometry3::new(Vector3::new(tx, -0.5 * tx, 1.2), Vector3::new(pitch, 0.1, yaw));
             let lifter = Lifter::new(&pose, k, &image, 0.1, 15.0);
             let inv = 1.0 / 0.05;
-            let base = lifter.row_base(1);
-            let row = &depth[w as usize..][..n];
-            let mut expected = Vec::new();
-            let mut last = [i32::MIN; 3];
-            for u in (0..n).step_by(stride).take(ROW_CHUNK) {
-                let Some(p) = lifter.point(&base, u as u32, row[u]).filter(|_| mask[u] != 0) else { continue };
-                let key = [floor_i64(p.x * inv) as i32, floor_i64(p.y * inv) as i32, floor_i64(p.z * inv) as i32];
-                if key != last {
-                    expected.push(key);
-                    last = key;
+            let (mut expected, mut kept) = (Vec::new(), Vec::new());
+            let (mut last_expected, mut last) = ([i32::MIN; 3], [i32::MIN; 3]);
+            let mut out = [[0; 3]; ROW_CHUNK];
+            for (v, mask) in [1u32, 2].into_iter().zip(mask.chunks_exact(n.max(1))) {
+                let base = lifter.row_base(v);
+                let row = &depth[(v * w) as usize..][..n];
+                for u in (0..n).step_by(stride) {
+                    let Some(p) = lifter.point(&base, u as u32, row[u]).filter(|_| mask[u] != 0) else { continue };
+                    let key = [floor_i64(p.x * inv) as i32, floor_i64(p.y * inv) as i32, floor_i64(p.z * inv) as i32];
+                    if key != last_expected {
+                        expected.push(key);
+                        last_expected = key;
+                    }
+                }
+                for start in (0..n).step_by(ROW_CHUNK * stride) {
+                    let span = start..(start + ROW_CHUNK * stride).min(n);
+                    let columns = &lifter.column_terms()[span.clone()];
+                    let got = lifter.row_keys(&base, &mask[span.clone()], &row[span], columns, stride, inv, &mut last, &mut out);
+                    kept.extend_from_slice(&out[..got]);
                 }
             }
-            let (mut last, mut out) = ([i32::MIN; 3], [[0; 3]; ROW_CHUNK]);
-            let columns = &lifter.column_terms()[..n];
-            let kept = lifter.row_keys(&base, &mask, row, columns, stride, inv, &mut last, &mut out);
-            prop_assert_eq!(&out[..kept], &expected[..]);
-            prop_assert_eq!(last, expected.last().copied().unwrap_or([i32::MIN; 3]));
+            prop_assert_eq!(kept, expected);
+            prop_assert_eq!(last, last_expected);
         }
 
         #[test]
@@ -436,8 +450,8 @@ mod tests {
             let mut s = seed | 1;
             let data: Vec<u8> = (0..w * h).map(|_| { s ^= s << 13; s ^= s >> 7; s ^= s << 17; u8::from(s % 5 != 0) }).collect();
             let mask = MaskView { x0, y0, width: w, height: h, data: &data };
-            let (mut out, mut hp) = (Vec::new(), Vec::new());
-            erode(&mask, iw, ih, size, stride, &mut out, &mut hp);
+            let (mut out, mut scratch) = (Vec::new(), Vec::new());
+            erode(&mask, iw, ih, size, stride, &mut out, &mut scratch);
             let expected = if size <= 1 { data.iter().map(|v| u8::from(*v != 0)).collect() } else { reference(&mask, iw, ih, size) };
             // Rows the lifter samples must match the definition (with no erosion every row is copied).
             let rows: Vec<usize> = if size <= 1 { (0..h as usize).collect() } else { (0..h as usize).step_by(stride).collect() };

@@ -52,7 +52,8 @@ pub struct MapStats {
     pub evicted_blocks: u64,
     /// Occupied voxels those blocks held.
     pub evicted_voxels: u64,
-    /// Points dropped because no block could be freed or they were out of range.
+    /// Points dropped because no block could be freed, they were out of range, or a detection lifted more keys
+    /// than the lift's scratch holds.
     pub dropped_points: u64,
     /// Voxels dropped because no object record could be freed.
     pub dropped_voxels: u64,
@@ -120,7 +121,8 @@ impl SemanticMap {
             columns,
             explored,
             eroded: Vec::with_capacity(config.max_image_pixels),
-            erode_row: Vec::with_capacity(config.max_image_pixels),
+            // One box row: boxes are at most a frame wide, and frames at most MAX_IMAGE_WIDTH.
+            erode_row: Vec::with_capacity((MAX_IMAGE_WIDTH as usize).min(config.max_image_pixels)),
             keys: Vec::with_capacity(max_keys),
             touched: Vec::with_capacity(max_keys),
             changed: Vec::with_capacity(max_keys),

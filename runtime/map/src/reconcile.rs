@@ -28,7 +28,7 @@ use nalgebra::Vector3;
 use crate::config::MapConfig;
 use crate::error::MapError;
 use crate::input::{Frame, validate_frame};
-use crate::lift::{Lifter, floor_i64};
+use crate::lift::{Lifter, voxel_coord};
 use crate::voxels::{BLOCK_VOXELS, BlockIndex, BlockKey, split_key};
 
 /// Bytes of one index block: 512 `u32` labels.
@@ -193,9 +193,9 @@ impl VoxelIndex {
     #[inline]
     fn label_point(&self, p: &Vector3<f64>, inv: f64, tolerance_sq: f64, cache: &mut Cache) -> u32 {
         let key = [
-            floor_i64(p.x * inv) as i32,
-            floor_i64(p.y * inv) as i32,
-            floor_i64(p.z * inv) as i32,
+            voxel_coord(p.x * inv),
+            voxel_coord(p.y * inv),
+            voxel_coord(p.z * inv),
         ];
         let own = self.label(key, cache);
         if own != 0 {

@@ -11,7 +11,7 @@ use crate::input::{
     Detection, DetectionDrops, DropReason, Frame, MAX_TRANSLATION_M, drop_reason, validate_detection,
     validate_frame, validate_pose, validate_scores,
 };
-use crate::lift::{Lifter, ROW_CHUNK, erode};
+use crate::lift::{Lifter, ROW_CHUNK, erode, voxel_coord};
 use crate::voxels::{BLOCK_VOXELS, EMPTY, MAX_BLOCK_COORD, NONE, split_key};
 
 /// What one call to [`SemanticMap::fuse`] did and how long each stage took.
@@ -25,7 +25,8 @@ pub struct FrameStats {
     pub voxels_created: usize,
     /// Voxels whose class changed under the max rule.
     pub class_changes: usize,
-    /// Points dropped (no block could be freed, or beyond the block coordinate range).
+    /// Points dropped (no block could be freed, beyond the block coordinate range, or more keys than the lift's
+    /// scratch holds).
     pub dropped_points: usize,
     /// Detections left out as malformed, by reason (the rest of the frame was fused).
     pub dropped_detections: DetectionDrops,
@@ -199,7 +200,7 @@ impl SemanticMap {
         let inv = 1.0 / self.config.voxel_size_m;
         self.keys.clear();
         self.keys
-            .extend(points_world_m.iter().map(|p| p.map(|c| (c * inv).floor() as i32)));
+            .extend(points_world_m.iter().map(|p| p.map(|c| voxel_coord(c * inv))));
     }
 
     /// Arg-max over the foreground classes of the current normalised vector.
