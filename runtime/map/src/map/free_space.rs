@@ -52,10 +52,10 @@ impl SemanticMap {
         let (cs, rs) = (e.column_stride_px as usize, e.row_stride_px as usize);
         let (zmin, zmax) = (e.obstacle_min_z_m, e.obstacle_max_z_m);
         let ncols = (d.width as usize).div_ceil(cs);
-        self.ray_obstacle_m.clear();
-        self.ray_obstacle_m.resize(ncols, f64::INFINITY);
-        self.ray_floor_m.clear();
-        self.ray_floor_m.resize(ncols, 0.0);
+        self.ray_obstacle_m2.clear();
+        self.ray_obstacle_m2.resize(ncols, f64::INFINITY);
+        self.ray_floor_m2.clear();
+        self.ray_floor_m2.resize(ncols, 0.0);
         let origin = lifter.origin();
         for v in (0..d.height).step_by(rs) {
             let base = lifter.row_base(v);
@@ -64,17 +64,20 @@ impl SemanticMap {
                 let Some(p) = lifter.point(&base, u, row[u as usize]) else {
                     continue;
                 };
-                let r = ((p.x - origin.x).powi(2) + (p.y - origin.y).powi(2)).sqrt();
+                // Squared horizontal range: the column keeps its farthest floor and nearest obstacle, and the
+                // square root (monotone and correctly rounded) is taken once per column below, giving the same
+                // metres as a root per pixel would.
+                let r2 = (p.x - origin.x).powi(2) + (p.y - origin.y).powi(2);
                 if p.z < zmin {
-                    if r > self.ray_floor_m[ci] {
-                        self.ray_floor_m[ci] = r;
+                    if r2 > self.ray_floor_m2[ci] {
+                        self.ray_floor_m2[ci] = r2;
                     }
                     if let Some(cell) = self.explored.cell_of(p.x, p.y) {
                         self.raise_cell(cell, FREE);
                     }
                 } else if p.z <= zmax {
-                    if r < self.ray_obstacle_m[ci] {
-                        self.ray_obstacle_m[ci] = r;
+                    if r2 < self.ray_obstacle_m2[ci] {
+                        self.ray_obstacle_m2[ci] = r2;
                     }
                     if let Some(cell) = self.explored.cell_of(p.x, p.y) {
                         self.raise_cell(cell, OCCUPIED);
@@ -86,7 +89,7 @@ impl SemanticMap {
         let step = self.explored.cell_m * 0.5;
         let vc = f64::from(d.height) * 0.5;
         for (ci, u) in (0..d.width).step_by(cs).enumerate() {
-            let free_m = self.ray_floor_m[ci].min(self.ray_obstacle_m[ci]);
+            let free_m = self.ray_floor_m2[ci].min(self.ray_obstacle_m2[ci]).sqrt();
             if free_m <= 0.0 {
                 continue;
             }

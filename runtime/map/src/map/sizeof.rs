@@ -24,8 +24,8 @@ impl SemanticMap {
             tally,
             vector,
             mean,
-            ray_obstacle_m,
-            ray_floor_m,
+            ray_obstacle_m2,
+            ray_floor_m2,
             seq: _,
             det_seq: _,
             fill_stamp: _,
@@ -51,8 +51,8 @@ impl SemanticMap {
             + tally.heap_bytes()
             + vector.heap_bytes()
             + mean.heap_bytes()
-            + ray_obstacle_m.heap_bytes()
-            + ray_floor_m.heap_bytes()
+            + ray_obstacle_m2.heap_bytes()
+            + ray_floor_m2.heap_bytes()
     }
 
     /// Bytes reserved by every allocation of the map (never more than the budget).
