@@ -24,6 +24,7 @@ The table is mean +- standard deviation over all episodes (scenes x seeds). Marg
 """
 
 import json
+import random
 import statistics
 import subprocess
 import sys
@@ -72,6 +73,13 @@ POLICIES = (
 CONTROLS = {"untrained": "What training added", "imitation": "What PPO added to its start"}
 """The learned networks the trained policies are paired with: where training started from, before and after
 the imitation warm start (``models/README.md``)."""
+
+BASELINES = ("frontier", "coverage")
+"""The exploration policies the learned ones must beat on disagreement gathered (issue 19: a policy trained to
+seek disagreement should find more of it than one that only covers floor)."""
+
+BOOTSTRAP_RESAMPLES = 4000
+"""Resamples of the scenes for a paired 95 % interval."""
 
 METRICS = (
     ("disagreement", "total disagreement"),
@@ -180,24 +188,32 @@ def column(episodes: list[dict], key: str) -> list[float]:
     return [e[key] for e in episodes if e[key] is not None]
 
 
-def paired_margin(a: list[dict], b: list[dict], key: str) -> tuple[float, float, list[float]]:
-    """Mean over seeds of (a - b) averaged over the scenes of each seed, its spread over seeds, and the
-    per-seed margins."""
+def paired(a: list[dict], b: list[dict], key: str) -> dict:
+    """``a - b`` paired by scene and seed: mean over seeds of each seed's mean over the scenes, its spread
+    over seeds, the per-seed means, and a 95 % bootstrap interval resampling scenes (a scene's seeds
+    together)."""
     by = {(e["scene"], e["seed"]): e[key] for e in b}
-    seeds = sorted({e["seed"] for e in a})
-    per_seed = [
-        statistics.fmean(e[key] - by[(e["scene"], e["seed"])] for e in a if e["seed"] == s) for s in seeds
-    ]
-    mean, std = mean_std(per_seed)
-    return mean, std, per_seed
+    diff = {(e["scene"], e["seed"]): e[key] - by[(e["scene"], e["seed"])] for e in a}
+    seeds = sorted({s for _, s in diff})
+    scenes = sorted({s for s, _ in diff})
+    per_seed = [statistics.fmean(d for (_, s), d in diff.items() if s == seed) for seed in seeds]
+    per_scene = {sc: [d for (s, _), d in diff.items() if s == sc] for sc in scenes}
+    rng = random.Random(0)
+    means = []
+    for _ in range(BOOTSTRAP_RESAMPLES):
+        pick = [d for sc in rng.choices(scenes, k=len(scenes)) for d in per_scene[sc]]
+        means.append(statistics.fmean(pick))
+    means.sort()
+    lo, hi = means[int(0.025 * len(means))], means[int(0.975 * len(means)) - 1]
+    mean, spread = mean_std(per_seed)
+    return {"mean": mean, "spread": spread, "low": lo, "high": hi, "per_seed": per_seed}
 
 
 def margin_cells(a: list[dict], b: list[dict]) -> tuple[str, list[float]]:
     """The paired margins of ``a`` over ``b`` as table cells ("disagreement | explored"), and the per-seed
     disagreement margins."""
-    d_mean, d_std, d_seeds = paired_margin(a, b, "disagreement")
-    a_mean, a_std, _ = paired_margin(a, b, "explored_m2")
-    return f"{d_mean:+.2f} ± {d_std:.2f} | {a_mean:+.1f} ± {a_std:.1f}", d_seeds
+    d, x = paired(a, b, "disagreement"), paired(a, b, "explored_m2")
+    return f"{d['mean']:+.2f} ± {d['spread']:.2f} | {x['mean']:+.1f} ± {x['spread']:.1f}", d["per_seed"]
 
 
 def fmt(mean: float, std: float, key: str) -> str:
@@ -259,6 +275,27 @@ def write_table(results: dict[str, dict], args: Args, argv: list[str], seconds: 
             cells, d_seeds = margin_cells(episodes, random)
             seeds = ", ".join(f"{m:+.2f}" for m in d_seeds)
             lines.append(f"| {p.name} | {cells} | {seeds} |")
+    for base_name in BASELINES:
+        base = results[base_name].get("episodes")
+        if not base:
+            continue
+        lines += [
+            "",
+            f"## Margins over {base_name} (paired: same scene and seed; 95 % interval resampling scenes)",
+            "",
+            f"| policy | total disagreement - {base_name} | 95 % interval | explored (m²) - {base_name} |",
+            "|---|---:|---:|---:|",
+        ]
+        for p in POLICIES:
+            episodes = results[p.name].get("episodes")
+            if p.source != "onnx" or p.name in CONTROLS or p.name == base_name or not episodes:
+                continue
+            d = paired(episodes, base, "disagreement")
+            x = paired(episodes, base, "explored_m2")
+            lines.append(
+                f"| {p.name} | {d['mean']:+.2f} ± {d['spread']:.2f} | [{d['low']:+.2f}, {d['high']:+.2f}] | "
+                f"{x['mean']:+.1f} ± {x['spread']:.1f} |"
+            )
     for control, what in CONTROLS.items():
         base = results[control].get("episodes")
         if not base:

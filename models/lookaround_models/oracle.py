@@ -27,7 +27,6 @@ episode is cached as JSON under ``--out-dir`` (a stopped run resumes).
 
 import hashlib
 import json
-import random
 import statistics
 import subprocess
 import sys
@@ -39,7 +38,14 @@ from pathlib import Path
 import numpy as np
 
 from lookaround_models.cli import dataclass_parser
-from lookaround_models.eval_policies import POLICIES, TEST_FIRST_SEED, episode_metrics, mean_std, run_policy
+from lookaround_models.eval_policies import (
+    POLICIES,
+    TEST_FIRST_SEED,
+    episode_metrics,
+    mean_std,
+    paired,
+    run_policy,
+)
 from lookaround_models.eval_policies import Args as EvalArgs
 from lookaround_models.gym_env import ROOT, GymError, GymProcess, find_binary
 
@@ -49,7 +55,6 @@ REPLAY_TOLERANCE = 1e-9
 """Largest difference a replayed decision may show against its first play in any of ``REPLAYED``."""
 REPLAYED = ("sim_steps", "pose", "explored_m2", "total_disagreement", "objects")
 """What a replayed decision must reproduce (the child's info after it)."""
-BOOTSTRAP_RESAMPLES = 4000
 H_GREEDY_MIN_DISTANCE_M = 1.0
 """The H-greedy baseline skips cells this close to the robot (it would stand still on the object it sees)."""
 TRANSFER_SEED = 1000
@@ -337,27 +342,6 @@ def run_policies(args: Args, binary: Path, cache: Path) -> dict[str, list[dict]]
             print(f"oracle: {name}: {len(result['episodes'])} episodes", flush=True)
         out[name] = json.loads(path.read_text())
     return out
-
-
-def paired(a: list[dict], b: list[dict], key: str) -> dict:
-    """``a - b`` paired by scene and seed: mean, spread over seeds (each seed's mean over the scenes, as
-    ``lookaround-eval-policies``), and a 95 % bootstrap interval resampling scenes (a scene's seeds
-    together)."""
-    by = {(e["scene"], e["seed"]): e[key] for e in b}
-    diff = {(e["scene"], e["seed"]): e[key] - by[(e["scene"], e["seed"])] for e in a}
-    seeds = sorted({s for _, s in diff})
-    scenes = sorted({s for s, _ in diff})
-    per_seed = [statistics.fmean(d for (_, s), d in diff.items() if s == seed) for seed in seeds]
-    per_scene = {sc: [d for (s, _), d in diff.items() if s == sc] for sc in scenes}
-    rng = random.Random(0)
-    means = []
-    for _ in range(BOOTSTRAP_RESAMPLES):
-        pick = [d for sc in rng.choices(scenes, k=len(scenes)) for d in per_scene[sc]]
-        means.append(statistics.fmean(pick))
-    means.sort()
-    lo, hi = means[int(0.025 * len(means))], means[int(0.975 * len(means)) - 1]
-    mean, spread = mean_std(per_seed)
-    return {"mean": mean, "spread": spread, "low": lo, "high": hi}
 
 
 def spearman(x: list[float], y: list[float]) -> float | None:

@@ -46,11 +46,22 @@ def test_eval_writes_a_row_and_a_panel_for_every_policy(tmp_path, lookaround_bin
         assert explored > 0.0, (name, cells)
         assert all(c != "—" for c in cells[:4]), (name, cells)
     assert "Not evaluated, no trained policy: `seal`" in table
-    over_random, over_controls = table.split("## Margins over random")[1].split("## What training added")
+    trained = {p.name for p in POLICIES if p.source == "onnx"} - {"untrained", "imitation", "seal"}
+    over_random, rest = table.split("## Margins over random")[1].split("## Margins over frontier")
+    over_frontier, rest = rest.split("## Margins over coverage")
+    over_coverage, over_controls = rest.split("## What training added")
+    # Against the two exploration baselines: every trained policy but the baseline itself, with a scene
+    # bootstrap interval around its mean (one scene here, so the interval is the mean itself).
+    for base, section in (("frontier", over_frontier), ("coverage", over_coverage)):
+        rows = re.findall(
+            r"^\| (\S+) \| ([+-][0-9.]+) ± [0-9.]+ \| \[([+-][0-9.]+), ([+-][0-9.]+)\] \|", section, re.M
+        )
+        assert {name for name, *_ in rows} == trained - {base}, (base, section)
+        for name, mean, low, high in rows:
+            assert float(low) <= float(mean) <= float(high), (base, name, mean, low, high)
     over_untrained, over_imitation = over_controls.split("## What PPO added to its start")
     margins = re.findall(r"^\| (\S+) \| ([+-][0-9.]+) ± ", over_random, re.M)
     assert {name for name, _ in margins} == {p.name for p in POLICIES} - {"random", "seal"}
-    trained = {p.name for p in POLICIES if p.source == "onnx"} - {"untrained", "imitation", "seal"}
     for section in (over_untrained, over_imitation):
         added = dict(re.findall(r"^\| (\S+) \| ([+-][0-9.]+ ± [0-9.]+) \|", section, re.M))
         assert set(added) == trained, section
