@@ -15,8 +15,9 @@ step "cargo fmt --check"
 cargo fmt --all --check
 step "cargo clippy (all targets, warnings are errors)"
 cargo clippy --workspace --all-targets --quiet -- -D warnings
-step "ruff"
+step "ruff (lint and format)"
 ruff check --quiet tools tests models drivers lcm_types
+ruff format --check --quiet tools tests models drivers lcm_types
 step "cargo build (all targets in one invocation so features unify: the binary the cross-process tests run, and every test)"
 cargo build --workspace --all-targets
 step "cargo test"

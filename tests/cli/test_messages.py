@@ -27,7 +27,18 @@ def _run(lookaround_bin, *args, cwd=None, env=None, stdout=subprocess.PIPE):
 def log(lookaround_bin, tmp_path_factory):
     """A short log the simulator recorded."""
     path = tmp_path_factory.mktemp("log") / "sim.lcmlog"
-    made = _run(lookaround_bin, "sim", "--steps", 12, "--walk", "spin", "--rate-hz", 0, "--url", f"file://{path}?mode=w")
+    made = _run(
+        lookaround_bin,
+        "sim",
+        "--steps",
+        12,
+        "--walk",
+        "spin",
+        "--rate-hz",
+        0,
+        "--url",
+        f"file://{path}?mode=w",
+    )
     assert made.returncode == 0, made.stderr
     return path
 
@@ -81,7 +92,7 @@ def test_plain_log_paths_work_where_urls_do(lookaround_bin, log, tmp_path):
 def test_a_filter_that_matches_nothing_says_so(lookaround_bin, log):
     replay = _run(lookaround_bin, "replay", "--speed", 0, "--channels", "NOPE", "--url", "memq://", log)
     assert replay.returncode == 1
-    assert "--channels \"NOPE\" matched none of the input's channels" in replay.stderr, replay.stderr
+    assert '--channels "NOPE" matched none of the input\'s channels' in replay.stderr, replay.stderr
     assert "LOOKAROUND_RGBD" in replay.stderr
     spy = _run(lookaround_bin, "spy", "--url", log, "--channel", "NOPE")
     assert spy.returncode == 0
@@ -123,8 +134,18 @@ def test_the_demo_talks_on_the_url_it_is_given(lookaround_bin, udpm_url, tmp_pat
     got = []
     lc.subscribe("LOOKAROUND_STATUS", lambda _c, data: got.append(data))
     demo = subprocess.Popen(
-        [str(lookaround_bin), "demo", "--url", udpm_url, "--carrier", "udpm", "--steps", "40",
-         "--out-dir", str(tmp_path / "demo")],
+        [
+            str(lookaround_bin),
+            "demo",
+            "--url",
+            udpm_url,
+            "--carrier",
+            "udpm",
+            "--steps",
+            "40",
+            "--out-dir",
+            str(tmp_path / "demo"),
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

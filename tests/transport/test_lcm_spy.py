@@ -89,8 +89,21 @@ def test_lcm_spy_itself_finds_the_plugin_under_xvfb(lookaround_bin, udpm_url, tm
     shot = tmp_path / "lcm-spy.png"
     try:
         spy = subprocess.run(
-            ["xvfb-run", "-a", "-s", "-screen 0 1024x640x24", "java", "-Djava.net.preferIPv4Stack=true",
-             "-cp", cp, "SpyCheck", "screenshot", udpm_url, "5", shot],
+            [
+                "xvfb-run",
+                "-a",
+                "-s",
+                "-screen 0 1024x640x24",
+                "java",
+                "-Djava.net.preferIPv4Stack=true",
+                "-cp",
+                cp,
+                "SpyCheck",
+                "screenshot",
+                udpm_url,
+                "5",
+                shot,
+            ],
             capture_output=True,
             text=True,
             timeout=120,

@@ -30,8 +30,12 @@ def main() -> None:
     os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     message = EncoderFrames(DBC).message
     frames = [
-        can.Message(arbitration_id=0x101, data=encode(message, 13 * k, 12 * k, k), is_extended_id=False,
-                    timestamp=0.01 * k)
+        can.Message(
+            arbitration_id=0x101,
+            data=encode(message, 13 * k, 12 * k, k),
+            is_extended_id=False,
+            timestamp=0.01 * k,
+        )
         for k in range(n)
     ]
     db = cantools.database.load_file(str(DBC))
@@ -45,9 +49,11 @@ def main() -> None:
         driver.take(f, time.monotonic_ns())
     whole = n / (time.perf_counter() - started)
     assert driver.counters["published"] == n, driver.counters
-    print(f"{n} frames on one core: cantools decode alone {floor:,.0f} frames/s; "
-          f"the driver's whole path {whole:,.0f} frames/s ({whole / floor:.2f} of the floor); "
-          f"a base at 100 Hz uses {100 / whole * 100:.2f} % of a core")
+    print(
+        f"{n} frames on one core: cantools decode alone {floor:,.0f} frames/s; "
+        f"the driver's whole path {whole:,.0f} frames/s ({whole / floor:.2f} of the floor); "
+        f"a base at 100 Hz uses {100 / whole * 100:.2f} % of a core"
+    )
 
 
 if __name__ == "__main__":

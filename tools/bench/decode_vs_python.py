@@ -40,16 +40,34 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         tmp = pathlib.Path(tmp)
         for lcm_file in sorted((ROOT / "lcm_types/lcm").glob("*.lcm")):
-            subprocess.run([str(lcm_gen), "--python", "--ppath", str(tmp / "py"), str(lcm_file)],
-                           check=True, capture_output=True)
+            subprocess.run(
+                [str(lcm_gen), "--python", "--ppath", str(tmp / "py"), str(lcm_file)],
+                check=True,
+                capture_output=True,
+            )
         sys.path.insert(0, str(tmp / "py"))
         rust = subprocess.run(
-            ["cargo", "run", "--release", "--quiet", "-p", "lcm_types", "--example", "decode_timing", "--",
-             str(tmp / "bytes")],
-            cwd=ROOT, check=True, capture_output=True, text=True,
+            [
+                "cargo",
+                "run",
+                "--release",
+                "--quiet",
+                "-p",
+                "lcm_types",
+                "--example",
+                "decode_timing",
+                "--",
+                str(tmp / "bytes"),
+            ],
+            cwd=ROOT,
+            check=True,
+            capture_output=True,
+            text=True,
         )
-        print(f"{'message':<22} {'bytes':>9} {'rust us':>9} {'python us':>10} {'rust MB/s':>10} "
-              f"{'python MB/s':>12} {'python/rust':>12}")
+        print(
+            f"{'message':<22} {'bytes':>9} {'rust us':>9} {'python us':>10} {'rust MB/s':>10} "
+            f"{'python MB/s':>12} {'python/rust':>12}"
+        )
         for line in rust.stdout.splitlines():
             run = json.loads(line)
             package, _, name = run["type"].rpartition(".")
@@ -58,8 +76,10 @@ def main():
             py_ns = python_ns_per_decode(cls, data, args.reps)
             rust_ns = run["rust_ns_per_decode"]
             mb = run["bytes"] / 1e6
-            print(f"{run['name']:<22} {run['bytes']:>9} {rust_ns / 1e3:>9.1f} {py_ns / 1e3:>10.1f} "
-                  f"{mb / (rust_ns / 1e9):>10.0f} {mb / (py_ns / 1e9):>12.0f} {py_ns / rust_ns:>12.1f}")
+            print(
+                f"{run['name']:<22} {run['bytes']:>9} {rust_ns / 1e3:>9.1f} {py_ns / 1e3:>10.1f} "
+                f"{mb / (rust_ns / 1e9):>10.0f} {mb / (py_ns / 1e9):>12.0f} {py_ns / rust_ns:>12.1f}"
+            )
 
 
 if __name__ == "__main__":

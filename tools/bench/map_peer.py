@@ -68,16 +68,12 @@ def main() -> None:
             vec = scores[j, 1:] / scores[j, 1:].sum()
             fg = np.delete(np.arange(len(vec)), BACKGROUND)
             c = fg[np.argmax(vec[fg])]
-            mask = erode(
-                labels[i, y0 : y0 + h, x0 : x0 + w] == label, x0, y0, width, height
-            )
+            mask = erode(labels[i, y0 : y0 + h, x0 : x0 + w] == label, x0, y0, width, height)
             z = depth[i, y0 : y0 + h, x0 : x0 + w].astype(np.float64) * scale
             keep = mask & (z > DEPTH_MIN_M) & (z < DEPTH_MAX_M)
             vs, us = np.nonzero(keep)
             zk = z[vs, us]
-            p = np.stack(
-                [(us + x0 - cx) / fx * zk, (vs + y0 - cy) / fy * zk, zk], axis=1
-            )
+            p = np.stack([(us + x0 - cx) / fx * zk, (vs + y0 - cy) / fy * zk, zk], axis=1)
             pts.append(p @ rot.T + trans)
             cls.append(np.full(len(zk), c))
             sc.append(np.full(len(zk), vec[c], dtype=np.float32))
@@ -87,9 +83,7 @@ def main() -> None:
             class_all = np.concatenate([class_all, np.concatenate(cls)])
             score_all = np.concatenate([score_all, np.concatenate(sc)])
             # Max rule: sort by key, then by descending score; the first of each key wins.
-            order = np.lexsort(
-                (-score_all, keys_all[:, 2], keys_all[:, 1], keys_all[:, 0])
-            )
+            order = np.lexsort((-score_all, keys_all[:, 2], keys_all[:, 1], keys_all[:, 0]))
             keys_all, class_all, score_all = (
                 keys_all[order],
                 class_all[order],
@@ -108,9 +102,7 @@ def main() -> None:
             grid = np.zeros(tuple(dims), dtype=np.uint8)
             k = keys_all - lo
             grid[k[:, 0], k[:, 1], k[:, 2]] = class_all + 1
-            components = int(
-                cc3d.connected_components(grid, connectivity=26, return_N=True)[1]
-            )
+            components = int(cc3d.connected_components(grid, connectivity=26, return_N=True)[1])
         times_ms.append((time.perf_counter() - t0) * 1e3)
     t = np.array(times_ms)
     print(
