@@ -223,6 +223,12 @@ def fmt(mean: float, std: float, key: str) -> str:
     return f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
+def shown(path: str) -> str:
+    """``path`` relative to the checkout when it is inside it, else as given."""
+    p = Path(path).resolve()
+    return str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else path
+
+
 def write_table(results: dict[str, dict], args: Args, argv: list[str], seconds: float) -> str:
     """The Markdown page: what was run, the table, and the margins against random."""
     commit = subprocess.run(
@@ -236,7 +242,8 @@ def write_table(results: dict[str, dict], args: Args, argv: list[str], seconds: 
         f"Test scenes {TEST_FIRST_SEED}..{TEST_FIRST_SEED + args.scenes - 1} "
         f"x episode seeds 0..{args.seeds - 1} = {args.scenes * args.seeds} episodes per policy, "
         f"{args.steps} simulator steps each, simulator config `{Path(args.config).name}`. "
-        "Learned policies: `models/policies/<policy>.onnx` (how each was trained: `models/README.md`). "
+        f"Learned policies: `{shown(args.policies_dir)}/<policy>.onnx` "
+        "(how each was trained: `models/README.md`). "
         "Mean ± standard deviation over the episodes. What each column is: "
         "`python -m lookaround_models.eval_policies --help`.",
         "",
