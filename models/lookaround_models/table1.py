@@ -61,7 +61,6 @@ from lookaround_models.detector.stages import (
 )
 
 MODELS_DIR = Path(__file__).resolve().parents[1]
-POLICY_DIR = MODELS_DIR / "policies"
 
 #: Table 1's rows: name -> (the paper's row name, the daemon's --policy, its ONNX model or None).
 POLICIES = {
@@ -188,6 +187,9 @@ class Args:
     done). '' = every phase, then the report."""
     report: str = "models/eval/table1.md"
     """Where the Markdown goes ('' = only OUT_DIR/table1.md); the figure goes beside it as .png."""
+    policies_dir: str = "models/policies"
+    """The learned policies, one ``<policy>.onnx`` each (``models/policies/learned-b``: trained on the
+    synthetic detector calibrated to the learned one in domain B, models/README.md)."""
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -212,7 +214,8 @@ def grid(args: Args) -> dict:
         raise SystemExit(f"--only {sorted(unknown)}: expected datasets, collect, label, finetune or report")
     score_only = [p for p in SCORE_POLICIES if s.score_ablation and p not in s.policies]
     policies = list(s.policies) + score_only
-    model_digest = {p: digest(POLICY_DIR / POLICIES[p][2]) if POLICIES[p][2] else "" for p in policies}
+    policy_dir = Path(args.policies_dir).resolve()
+    model_digest = {p: digest(policy_dir / POLICIES[p][2]) if POLICIES[p][2] else "" for p in policies}
     wdigest = digest(weights)
     # The binary is not in the keys (every rebuild would void the cache): a changed daemon, simulator or
     # reconcile wants a new --out-dir. The appearance domain's config is.
@@ -252,7 +255,7 @@ def grid(args: Args) -> dict:
                         "policy": policy,
                         "model": model_digest[policy],
                         "_daemon_policy": POLICIES[policy][1],
-                        "_model_path": str(POLICY_DIR / POLICIES[policy][2]) if POLICIES[policy][2] else "",
+                        "_model_path": str(policy_dir / POLICIES[policy][2]) if POLICIES[policy][2] else "",
                         "appearance": appearance,
                         "_weights": str(weights),
                         "weights_digest": wdigest,
@@ -388,7 +391,8 @@ def markdown(results: dict, args: Args, wall_s: float, commit: str) -> str:
         f"{s.frames} keyframes kept per collection; fine-tune {s.epochs:g} epochs, batch {s.batch_size};",
         f"{s.seeds} seed(s) (seed r: homes r*{s.homes}.., fine-tune seed r); test: {s.test_homes} homes,",
         f"every {s.test_stride}th frame. Off-the-shelf detector: **{off_test:.2f}** (the paper:",
-        f"{PAPER_OFF_THE_SHELF}). Cells: mean ± sample standard deviation over seeds; the paper's number in",
+        f"{PAPER_OFF_THE_SHELF}). Learned policies: `{args.policies_dir}`. Cells: mean ± sample standard",
+        "deviation over seeds; the paper's number in",
         "parentheses. Nothing here was chosen on the test homes: the fine-tune's settings are",
         "`lookaround-finetune`'s defaults, chosen on val-B.",
         "",
