@@ -135,13 +135,24 @@ fn bad_inputs_are_errors_not_goals() {
     );
 }
 
+/// Every ONNX file under `models/policies`, its sets in subdirectories included (a symlink to a file
+/// listed elsewhere counts once).
 fn shipped_policies() -> Vec<PathBuf> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/policies");
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "onnx"))
-        .collect();
+    let mut dirs = vec![PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/policies")];
+    let mut files = Vec::new();
+    while let Some(dir) = dirs.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_symlink() {
+                continue;
+            }
+            if path.is_dir() {
+                dirs.push(path);
+            } else if path.extension().is_some_and(|e| e == "onnx") {
+                files.push(path);
+            }
+        }
+    }
     files.sort();
     files
 }
