@@ -1,6 +1,6 @@
 """Compares every exploration policy on the held-out test scenes: one table, one trajectory picture.
 
-    lookaround-eval-policies          # 10 test scenes x 5 seeds: models/eval/policies.md, trajectories.png
+    lookaround-eval-policies          # 30 test scenes x 4 seeds: models/eval/policies.md, trajectories.png
     python -m lookaround_models.eval_policies --scenes 1 --seeds 1 --steps 40 --out-dir /tmp/eval
 
 Every policy drives the same ``lookaround gym`` episodes (test split, scenes ``1_100_000 + i``, each with
@@ -97,9 +97,9 @@ METRICS = (
 class Args:
     """Arguments of one evaluation (every field is a ``--flag``; underscores become dashes)."""
 
-    scenes: int = 10
+    scenes: int = 30
     """Test scenes: the first N of the test split (seeds 1_100_000 + i)."""
-    seeds: int = 5
+    seeds: int = 4
     """Episode seeds per scene (0..N: the synthetic detector's errors and the random and sampled goals)."""
     steps: int = 300
     """Simulator steps per episode, the same for every policy (paper: 300)."""
