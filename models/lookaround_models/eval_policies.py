@@ -19,8 +19,10 @@ in the daemon (``[daemon.onnx] sample``). Per episode (``lookaround gym``'s end-
     pseudo-labels        the class the map's max rule gives each object, against the scene: objects (share of
                          map objects on a scene object of their class) and voxels (share of their voxels)
 
-The table is mean +- standard deviation over all episodes (scenes x seeds). Margins against random are paired
-(same scene and seed); their spread is over seeds (each seed's mean over the scenes).
+The table is mean +- standard deviation over all episodes (scenes x seeds). Margins against random,
+frontier, coverage and the two control networks are paired (same scene and seed); their spread is over
+seeds (each seed's mean over the scenes); those against frontier and coverage also carry a 95 % interval
+resampling scenes.
 """
 
 import json
@@ -147,8 +149,7 @@ def run_policy(policy: Policy, args: Args, binary: Path) -> dict:
     """Every episode of one policy: ``{"episodes": [...], "picture": ...}``, or why it could not run."""
     model = Path(args.policies_dir) / f"{policy.name}.onnx" if policy.source == "onnx" else None
     if model is not None and not model.exists():
-        shown = model.relative_to(ROOT) if model.is_relative_to(ROOT) else model
-        return {"missing": f"no {shown}"}
+        return {"missing": f"no {shown(str(model))}"}
     child = GymProcess(
         policy.reward,
         binary=binary,
@@ -188,7 +189,7 @@ def column(episodes: list[dict], key: str) -> list[float]:
     return [e[key] for e in episodes if e[key] is not None]
 
 
-def paired(a: list[dict], b: list[dict], key: str) -> dict:
+def paired(a: list[dict], b: list[dict], key: str, interval: bool = True) -> dict:
     """``a - b`` paired by scene and seed: mean over seeds of each seed's mean over the scenes, its spread
     over seeds, the per-seed means, and a 95 % bootstrap interval resampling scenes (a scene's seeds
     together)."""
@@ -198,21 +199,33 @@ def paired(a: list[dict], b: list[dict], key: str) -> dict:
     scenes = sorted({s for s, _ in diff})
     per_seed = [statistics.fmean(d for (_, s), d in diff.items() if s == seed) for seed in seeds]
     per_scene = {sc: [d for (s, _), d in diff.items() if s == sc] for sc in scenes}
-    rng = random.Random(0)
-    means = []
-    for _ in range(BOOTSTRAP_RESAMPLES):
-        pick = [d for sc in rng.choices(scenes, k=len(scenes)) for d in per_scene[sc]]
-        means.append(statistics.fmean(pick))
-    means.sort()
-    lo, hi = means[int(0.025 * len(means))], means[int(0.975 * len(means)) - 1]
     mean, spread = mean_std(per_seed)
-    return {"mean": mean, "spread": spread, "low": lo, "high": hi, "per_seed": per_seed}
+    out = {"mean": mean, "spread": spread, "per_seed": per_seed}
+    if interval:
+        rng = random.Random(0)
+        means = []
+        for _ in range(BOOTSTRAP_RESAMPLES):
+            pick = [d for sc in rng.choices(scenes, k=len(scenes)) for d in per_scene[sc]]
+            means.append(statistics.fmean(pick))
+        means.sort()
+        out |= {"low": means[int(0.025 * len(means))], "high": means[int(0.975 * len(means)) - 1]}
+    return out
+
+
+def paired_cells(a: list[dict], b: list[dict]) -> str:
+    """``a - b`` as the table cells "disagreement ± spread | [95 % interval] | explored ± spread"."""
+    d, x = paired(a, b, "disagreement"), paired(a, b, "explored_m2", interval=False)
+    return (
+        f"{d['mean']:+.2f} ± {d['spread']:.2f} | [{d['low']:+.2f}, {d['high']:+.2f}] | "
+        f"{x['mean']:+.1f} ± {x['spread']:.1f}"
+    )
 
 
 def margin_cells(a: list[dict], b: list[dict]) -> tuple[str, list[float]]:
     """The paired margins of ``a`` over ``b`` as table cells ("disagreement | explored"), and the per-seed
     disagreement margins."""
-    d, x = paired(a, b, "disagreement"), paired(a, b, "explored_m2")
+    d = paired(a, b, "disagreement", interval=False)
+    x = paired(a, b, "explored_m2", interval=False)
     return f"{d['mean']:+.2f} ± {d['spread']:.2f} | {x['mean']:+.1f} ± {x['spread']:.1f}", d["per_seed"]
 
 
@@ -230,7 +243,8 @@ def shown(path: str) -> str:
 
 
 def write_table(results: dict[str, dict], args: Args, argv: list[str], seconds: float) -> str:
-    """The Markdown page: what was run, the table, and the margins against random."""
+    """The Markdown page: what was run, the table, and the paired margins (random, frontier, coverage, the
+    controls)."""
     commit = subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True
     ).stdout.strip()
@@ -263,9 +277,9 @@ def write_table(results: dict[str, dict], args: Args, argv: list[str], seconds: 
     missing = [f"`{p.name}` ({results[p.name]['missing']})" for p in POLICIES if "missing" in results[p.name]]
     if missing:
         lines += ["", "Not evaluated, no trained policy: " + ", ".join(missing) + "."]
-    random = results["random"].get("episodes")
-    if random:
-        present = column(random, "targets_present")
+    random_episodes = results["random"].get("episodes")
+    if random_episodes:
+        present = column(random_episodes, "targets_present")
         lines += [
             "",
             f"Target objects present per scene: {statistics.fmean(present):.1f} on average.",
@@ -279,7 +293,7 @@ def write_table(results: dict[str, dict], args: Args, argv: list[str], seconds: 
             episodes = results[p.name].get("episodes")
             if not episodes:
                 continue
-            cells, d_seeds = margin_cells(episodes, random)
+            cells, d_seeds = margin_cells(episodes, random_episodes)
             seeds = ", ".join(f"{m:+.2f}" for m in d_seeds)
             lines.append(f"| {p.name} | {cells} | {seeds} |")
     for base_name in BASELINES:
@@ -297,12 +311,7 @@ def write_table(results: dict[str, dict], args: Args, argv: list[str], seconds: 
             episodes = results[p.name].get("episodes")
             if p.source != "onnx" or p.name in CONTROLS or p.name == base_name or not episodes:
                 continue
-            d = paired(episodes, base, "disagreement")
-            x = paired(episodes, base, "explored_m2")
-            lines.append(
-                f"| {p.name} | {d['mean']:+.2f} ± {d['spread']:.2f} | [{d['low']:+.2f}, {d['high']:+.2f}] | "
-                f"{x['mean']:+.1f} ± {x['spread']:.1f} |"
-            )
+            lines.append(f"| {p.name} | {paired_cells(episodes, base)} |")
     for control, what in CONTROLS.items():
         base = results[control].get("episodes")
         if not base:

@@ -44,6 +44,7 @@ from lookaround_models.eval_policies import (
     episode_metrics,
     mean_std,
     paired,
+    paired_cells,
     run_policy,
 )
 from lookaround_models.eval_policies import Args as EvalArgs
@@ -460,12 +461,7 @@ def write_report(
     pairs = [(a, b) for a in rows for b in ("frontier", "random") if a not in (b, "random") and b in rows]
     pairs += [(a, "lookaround-entropy") for a in ("oracle",) if "lookaround-entropy" in rows]
     for a, b in pairs:
-        d = paired(rows[a], rows[b], "disagreement")
-        x = paired(rows[a], rows[b], "explored_m2")
-        lines.append(
-            f"| {a} - {b} | {d['mean']:+.2f} ± {d['spread']:.2f} | [{d['low']:+.2f}, {d['high']:+.2f}] "
-            f"| {x['mean']:+.1f} ± {x['spread']:.1f} |"
-        )
+        lines.append(f"| {a} - {b} | {paired_cells(rows[a], rows[b])} |")
     s = decision_stats(oracle)
     rho = "—" if s["spearman_mean"] is None else f"{s['spearman_mean']:+.2f}"
     lines += [

@@ -215,6 +215,10 @@ def grid(args: Args) -> dict:
     score_only = [p for p in SCORE_POLICIES if s.score_ablation and p not in s.policies]
     policies = list(s.policies) + score_only
     policy_dir = Path(args.policies_dir).resolve()
+    if missing := [
+        POLICIES[p][2] for p in policies if POLICIES[p][2] and not (policy_dir / POLICIES[p][2]).exists()
+    ]:
+        raise SystemExit(f"--policies-dir {args.policies_dir}: no {', '.join(missing)}")
     model_digest = {p: digest(policy_dir / POLICIES[p][2]) if POLICIES[p][2] else "" for p in policies}
     wdigest = digest(weights)
     # The binary is not in the keys (every rebuild would void the cache): a changed daemon, simulator or

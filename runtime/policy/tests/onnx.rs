@@ -135,8 +135,8 @@ fn bad_inputs_are_errors_not_goals() {
     );
 }
 
-/// Every ONNX file under `models/policies`, its sets in subdirectories included (a symlink to a file
-/// listed elsewhere counts once).
+/// Every ONNX file under `models/policies`, its sets in subdirectories included; symlinks are skipped (a
+/// set links the networks it shares with the top level, which is read anyway).
 fn shipped_policies() -> Vec<PathBuf> {
     let mut dirs = vec![PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/policies")];
     let mut files = Vec::new();
