@@ -187,9 +187,10 @@ class Args:
     done). '' = every phase, then the report."""
     report: str = "models/eval/table1.md"
     """Where the Markdown goes ('' = only OUT_DIR/table1.md); the figure goes beside it as .png."""
-    policies_dir: str = "models/policies"
-    """The learned policies, one ``<policy>.onnx`` each (``models/policies/learned-b``: trained on the
-    synthetic detector calibrated to the learned one in domain B, models/README.md)."""
+    policies_dir: str = "models/policies/learned-b"
+    """The learned policies, one ``<policy>.onnx`` each: by default those trained on the synthetic
+    detector calibrated to the learned one in domain B (models/README.md); ``models/policies`` holds the
+    ones trained on the default synthetic detector."""
 
 
 # ---------------------------------------------------------------------------------------------------------
