@@ -32,6 +32,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -196,12 +197,12 @@ def paired(a: list[dict], b: list[dict], key: str, interval: bool = True) -> dic
     by = {(e["scene"], e["seed"]): e[key] for e in b}
     diff = {(e["scene"], e["seed"]): e[key] - by[(e["scene"], e["seed"])] for e in a}
     seeds = sorted({s for _, s in diff})
-    scenes = sorted({s for s, _ in diff})
     per_seed = [statistics.fmean(d for (_, s), d in diff.items() if s == seed) for seed in seeds]
-    per_scene = {sc: [d for (s, _), d in diff.items() if s == sc] for sc in scenes}
     mean, spread = mean_std(per_seed)
     out = {"mean": mean, "spread": spread, "per_seed": per_seed}
     if interval:
+        scenes = sorted({s for s, _ in diff})
+        per_scene = {sc: [d for (s, _), d in diff.items() if s == sc] for sc in scenes}
         rng = random.Random(0)
         means = []
         for _ in range(BOOTSTRAP_RESAMPLES):
@@ -296,39 +297,46 @@ def write_table(results: dict[str, dict], args: Args, argv: list[str], seconds: 
             cells, d_seeds = margin_cells(episodes, random_episodes)
             seeds = ", ".join(f"{m:+.2f}" for m in d_seeds)
             lines.append(f"| {p.name} | {cells} | {seeds} |")
-    for base_name in BASELINES:
-        base = results[base_name].get("episodes")
-        if not base:
-            continue
-        lines += [
-            "",
-            f"## Margins over {base_name} (paired: same scene and seed; 95 % interval resampling scenes)",
-            "",
-            f"| policy | total disagreement - {base_name} | 95 % interval | explored (m²) - {base_name} |",
-            "|---|---:|---:|---:|",
-        ]
-        for p in POLICIES:
-            episodes = results[p.name].get("episodes")
-            if p.source != "onnx" or p.name in CONTROLS or p.name == base_name or not episodes:
-                continue
-            lines.append(f"| {p.name} | {paired_cells(episodes, base)} |")
+    for base in BASELINES:
+        lines += trained_over(
+            results,
+            base,
+            f"Margins over {base} (paired: same scene and seed; 95 % interval resampling scenes)",
+            [f"total disagreement - {base}", "95 % interval", f"explored (m²) - {base}"],
+            paired_cells,
+        )
     for control, what in CONTROLS.items():
-        base = results[control].get("episodes")
-        if not base:
-            continue
-        lines += [
-            "",
-            f"## {what}: margins over the {control} network (paired, ± over seeds)",
-            "",
-            f"| policy | total disagreement - {control} | explored (m²) - {control} |",
-            "|---|---:|---:|",
-        ]
-        for p in POLICIES:
-            episodes = results[p.name].get("episodes")
-            if p.source != "onnx" or p.name in CONTROLS or not episodes:
-                continue
-            lines.append(f"| {p.name} | {margin_cells(episodes, base)[0]} |")
+        lines += trained_over(
+            results,
+            control,
+            f"{what}: margins over the {control} network (paired, ± over seeds)",
+            [f"total disagreement - {control}", f"explored (m²) - {control}"],
+            lambda a, b: margin_cells(a, b)[0],
+        )
     return "\n".join(lines) + "\n"
+
+
+def trained_over(
+    results: dict[str, dict], base: str, title: str, columns: list[str], cells: Callable[[list, list], str]
+) -> list[str]:
+    """A section of the page: every trained policy (not a control, not ``base``) against ``base``, one row of
+    ``cells(its episodes, base's)`` each; nothing when ``base`` did not run."""
+    base_episodes = results[base].get("episodes")
+    if not base_episodes:
+        return []
+    lines = [
+        "",
+        f"## {title}",
+        "",
+        "| policy | " + " | ".join(columns) + " |",
+        "|---|" + "---:|" * len(columns),
+    ]
+    for p in POLICIES:
+        episodes = results[p.name].get("episodes")
+        if p.source != "onnx" or p.name in CONTROLS or p.name == base or not episodes:
+            continue
+        lines.append(f"| {p.name} | {cells(episodes, base_episodes)} |")
+    return lines
 
 
 def draw(results: dict[str, dict], args: Args, binary: Path, out: Path) -> None:
