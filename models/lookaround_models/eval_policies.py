@@ -34,7 +34,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from lookaround_models.cli import dataclass_parser
@@ -113,7 +113,8 @@ class Args:
     binary: str = ""
     """The lookaround binary; $LOOKAROUND_BIN, else target/release, else target/debug if empty."""
     out_dir: str = str(ROOT / "models" / "eval")
-    """Where policies.md and trajectories.png go."""
+    """Where policies.md, episodes.json (every episode's metrics, to merge or re-analyse runs without
+    rerunning them) and trajectories.png go."""
     picture_scene: int = 0
     """Index of the test scene whose trajectories (episode seed 0) the picture shows."""
     workers: int = 2
@@ -391,9 +392,16 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit("eval: random did not run")
     table = out_dir / "policies.md"
     table.write_text(write_table(results, args, argv, time.monotonic() - started))
+    episodes = {
+        "argv": argv,
+        "args": asdict(args),
+        "policies": {name: r.get("episodes", r) for name, r in results.items()},
+    }
+    (out_dir / "episodes.json").write_text(json.dumps(episodes, indent=1) + "\n")
     picture = out_dir / "trajectories.png"
     draw(results, args, binary, picture)
-    print(f"eval: wrote {table} and {picture} in {time.monotonic() - started:.0f} s", flush=True)
+    seconds = time.monotonic() - started
+    print(f"eval: wrote {table}, episodes.json and {picture} in {seconds:.0f} s", flush=True)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """The real evaluation script with a tiny budget (one test scene, one seed, a few steps): it writes the table
 with a row of numbers for every policy it has, says which it has not, and draws one panel per policy."""
 
+import json
 import re
 import shutil
 import subprocess
@@ -46,6 +47,15 @@ def test_eval_writes_a_row_and_a_panel_for_every_policy(tmp_path, lookaround_bin
         assert explored > 0.0, (name, cells)
         assert all(c != "—" for c in cells[:4]), (name, cells)
     assert "Not evaluated, no trained policy: `seal`" in table
+    # Every episode beside the page, so that runs can be merged or re-analysed without rerunning them.
+    kept = json.loads((out / "episodes.json").read_text())
+    assert kept["args"]["scenes"] == 1 and kept["args"]["steps"] == 30, kept["args"]
+    assert set(kept["policies"]) == {p.name for p in POLICIES}
+    assert "missing" in kept["policies"]["seal"], kept["policies"]["seal"]
+    for name, episodes in kept["policies"].items():
+        if name != "seal":
+            assert [(e["scene"], e["seed"]) for e in episodes] == [(0, 0)], (name, episodes)
+            assert episodes[0]["explored_m2"] > 0.0, (name, episodes)
     trained = {p.name for p in POLICIES if p.source == "onnx"} - {"untrained", "imitation", "seal"}
     over_random, rest = table.split("## Margins over random")[1].split("## Margins over frontier")
     over_frontier, rest = rest.split("## Margins over coverage")
