@@ -301,3 +301,49 @@ def test_label_quality_pools_what_min_support_keeps(setup, tmp_path):
     kept = pooled([stage], 0.5)  # writes pseudo/detections.json from reconciled/ as the label stage would
     assert (kept["labels"], kept["pairs"], kept["recall"]) == (4, 4, 0.25)
     assert json.loads((stage / "pseudo" / "detections.json").read_text()) == detections
+
+
+def test_label_quality_says_what_lies_under_the_labels(tmp_path):
+    # One 8 x 8 keyframe of home 0: a couch (instance 5, class 0) in the left half, a lamp (instance 9, a
+    # distractor) in the top right, background elsewhere. Four labels: on the couch as a couch, on the couch
+    # as a bed, on the lamp, on the background (three of its pixels are couch: the majority decides).
+    from lookaround_models.detector.label_quality import under
+
+    ids = np.zeros((8, 8), np.uint16)
+    ids[:, :4], ids[:3, 5:] = 5, 9
+    collect, stage = tmp_path / "collect", tmp_path / "stage"
+    (collect / "truth" / "0").mkdir(parents=True)
+    np.save(collect / "truth" / "0" / "instance_ids_000003.npy", ids)
+    instances = [
+        {"instance_id": 5, "kind": "couch", "class_id": 0},
+        {"instance_id": 9, "kind": "lamp", "class_id": None},
+    ]
+    line = {"sequence": 3, "instance_ids": "instance_ids_000003.npy", "instances": instances}
+    (collect / "truth" / "0" / "truth.jsonl").write_text(json.dumps(line) + "\n")
+    (collect / "sessions.json").write_text(json.dumps({"sessions": [{"session": "s", "seed": 0}]}))
+    (stage / "pseudo").mkdir(parents=True)
+    (stage / "params.json").write_text(json.dumps({"_collect_dir": str(collect)}))
+
+    def label(n: int, category: int, rows: slice, cols: slice) -> dict:
+        m = np.zeros((8, 8), np.uint8)
+        m[rows, cols] = 1
+        rle = mask_util.encode(np.asfortranarray(m))
+        rle["counts"] = rle["counts"].decode() if isinstance(rle["counts"], bytes) else rle["counts"]
+        return {"id": n, "image_id": 1, "category_id": category, "segmentation": rle, "area": int(m.sum()),
+                "bbox": [0, 0, 1, 1], "iscrowd": 0, "object_id": n}  # fmt: skip
+
+    anns = [
+        label(1, 0, slice(0, 8), slice(0, 4)),
+        label(2, 2, slice(4, 6), slice(1, 3)),
+        label(3, 0, slice(0, 2), slice(6, 8)),
+        label(4, 1, slice(5, 8), slice(3, 8)),
+    ]
+    image = {"id": 1, "file_name": "s/000003.png", "width": 8, "height": 8, "session": "s", "sequence": 3}
+    coco = {"images": [image], "annotations": anns, "categories": []}
+    (stage / "pseudo" / "annotations.json").write_text(json.dumps(coco))
+    assert under([stage], 0.0) == {
+        "target, class right": [32],
+        "target, class wrong": [4],
+        "distractor lamp": [4],
+        "background": [15],
+    }

@@ -6,12 +6,18 @@ Each directory is a label stage of ``lookaround-table1`` or ``detector.compare``
 labels and the frames' raw detections; ``truth/``: the simulator's truth of the same frames). Per
 ``--min-support`` value, the labels ``lookaround-finetune --min-support`` would train on are paired one to one
 with the true objects at mask IoU >= 0.5 (``stages.label_quality``, as the table's "What the labels were
-worth"); the counts are pooled over the directories.
+worth"); the counts are pooled over the directories. ``--under`` adds, per value, what lies under the labels:
+the simulator instance most of each label's pixels fall on (from the collection's per-keyframe instance ids) —
+a target object (its class right or wrong), a distractor (by kind) or background (walls and floor) — with
+the labels' median area.
 """
 
 import argparse
 import json
+import statistics
 from pathlib import Path
+
+import numpy as np
 
 from lookaround_models.detector.finetune import PseudoLabels
 from lookaround_models.detector.stages import label_quality, pseudo_detections
@@ -37,6 +43,44 @@ def pooled(label_dirs: list[Path], min_support: float) -> dict:
     }
 
 
+def under(label_dirs: list[Path], min_support: float) -> dict[str, list[int]]:
+    """Label areas (pixels) by what lies under most of each label's pixels, pooled over ``label_dirs``: keys
+    ``target, class right``, ``target, class wrong``, ``distractor <kind>`` and ``background``."""
+    from faster_coco_eval.core import mask as mask_util
+
+    out: dict[str, list[int]] = {}
+    for d in label_dirs:
+        collect = Path(json.loads((d / "params.json").read_text())["_collect_dir"])
+        sessions = json.loads((collect / "sessions.json").read_text())["sessions"]
+        home = {s["session"]: s["seed"] for s in sessions}
+        lines: dict[int, dict[int, dict]] = {}
+        if min_support > 0:
+            pseudo_detections(d)
+        kept = PseudoLabels(d / "pseudo", min_support=min_support)
+        coco = json.loads((d / "pseudo" / "annotations.json").read_text())
+        images = {im["id"]: im for im in coco["images"]}
+        for a in (a for i in kept.ids for a in kept.anns[i]):
+            im = images[a["image_id"]]
+            seed = home[im["session"]]
+            if seed not in lines:
+                text = (collect / "truth" / str(seed) / "truth.jsonl").read_text()
+                lines[seed] = {(t := json.loads(x))["sequence"]: t for x in text.splitlines() if x}
+            line = lines[seed][im["sequence"]]
+            ids = np.load(collect / "truth" / str(seed) / line["instance_ids"])
+            pixels = ids[mask_util.decode(a["segmentation"]).astype(bool)]
+            values, counts = np.unique(pixels, return_counts=True)
+            top = int(values[np.argmax(counts)]) if counts.size else 0
+            inst = {i["instance_id"]: i for i in line["instances"]}.get(top)
+            if inst is None:
+                what = "background"
+            elif inst["class_id"] is None:
+                what = f"distractor {inst['kind']}"
+            else:
+                what = f"target, class {'right' if inst['class_id'] == a['category_id'] else 'wrong'}"
+            out.setdefault(what, []).append(int(a["area"]))
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -45,6 +89,7 @@ def main(argv: list[str] | None = None) -> None:
         "label_dirs", nargs="+", type=Path, help="label stage directories (pseudo/ and truth/)"
     )
     parser.add_argument("--min-support", default="0,0.2", help="comma-separated values to compare (0,0.2)")
+    parser.add_argument("--under", action="store_true", help="also what lies under the labels, per value")
     args = parser.parse_args(argv)
     dirs = [d for d in args.label_dirs if (d / "truth" / "annotations.json").exists()]
     if not dirs:
@@ -58,6 +103,17 @@ def main(argv: list[str] | None = None) -> None:
             f"| {value:g} | {q['labels_per_image']:.2f} | {q['precision']:.3f} | {q['recall']:.3f} "
             f"| {q['class_accuracy']:.3f} |"
         )
+
+    if not args.under:
+        return
+    for value in (float(v) for v in args.min_support.split(",")):
+        areas = under(dirs, value)
+        total = sum(len(v) for v in areas.values())
+        print(f"\nWhat lies under the labels, --min-support {value:g} ({total} labels):\n")
+        print("| under most of the label's pixels | labels | share | median area (px) |")
+        print("|---|---:|---:|---:|")
+        for what, v in sorted(areas.items(), key=lambda kv: -len(kv[1])):
+            print(f"| {what} | {len(v)} | {len(v) / total:.3f} | {statistics.median(v):.0f} |")
 
 
 if __name__ == "__main__":
