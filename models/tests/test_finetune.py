@@ -276,6 +276,61 @@ def test_min_support_drops_the_objects_the_frames_detections_rarely_confirm(setu
     assert load_weights(path)[2]["min_support"] == 0.5
 
 
+def test_class_from_detections_takes_the_confirming_detections_mean(setup, tmp_path):
+    # (home_a, 7) is confirmed in frames 0, 1 and 2, twice mostly class 3 and once class 1: its λ̄ becomes
+    # the mean of the three score vectors and its class 3; (home_b, 7) in frame 100 by a class-5 detection;
+    # object 8 by none (one detection overlaps it at IoU 1/3): it keeps the map's class and λ̄.
+    _, labels, weights = setup
+    before = finetune.PseudoLabels(labels)
+    box = {(a["image_id"], a["object_id"]): a["bbox"] for anns in before.anns.values() for a in anns}
+    vectors = {
+        0: [0, 0, 0, 0.8, 0, 0, 0.2],
+        1: [0, 0, 0, 0.6, 0, 0, 0.4],
+        2: [0, 0.9, 0, 0, 0, 0, 0.1],
+        100: [0, 0, 0, 0, 0, 0.7, 0.3],
+    }
+    detections = [
+        {"image_id": i, "bbox": box[(i, 7)], "score": max(v[:6]), "category_id": 0, "class_scores": v}
+        for i, v in vectors.items()
+    ]
+    x, y, w, h = box[(3, 8)]
+    shifted = [0.9, 0.02, 0.02, 0.02, 0.02, 0.02, 0.0]
+    detections.append({"image_id": 3, "bbox": [x + w / 2, y, w, h], "score": 0.9, "class_scores": shifted})
+    own = tmp_path / "labels"
+    own.mkdir()
+    for name in ("annotations.json", "images"):
+        (own / name).symlink_to(labels / name)
+    (own / "detections.json").write_text(json.dumps(detections))
+
+    after = finetune.PseudoLabels(own, class_from="detections")
+    mean_a = np.mean([vectors[0], vectors[1], vectors[2]], axis=0)
+    expected = {("home_a", 7): (3, mean_a), ("home_b", 7): (5, np.array(vectors[100], float))}
+    changed = set()
+    for image_id in after.ids:
+        session = after.session_of[image_id]
+        for a, b in zip(after.anns[image_id], before.anns[image_id], strict=True):
+            key = (session, a["object_id"])
+            if key in expected:
+                hard, mean = expected[key]
+                assert a["category_id"] == hard, (key, a["category_id"])
+                np.testing.assert_allclose(a["mean_class_scores"], mean, rtol=1e-12)
+                if b["category_id"] != hard:
+                    changed.add(key)
+            else:
+                assert (a["category_id"], a["mean_class_scores"]) == (
+                    b["category_id"],
+                    b["mean_class_scores"],
+                )
+    assert after.reclassed == len(changed)
+    assert len(after.keys) == len(before.keys)  # no object dropped without --min-support
+    with pytest.raises(SystemExit, match="--class-from 'votes': expected map or detections"):
+        finetune.PseudoLabels(own, class_from="votes")
+    with pytest.raises(SystemExit, match=r"--class-from detections: .*detections\.json missing"):
+        finetune.PseudoLabels(labels, class_from="detections")
+    path = finetune.finetune(args_for(tmp_path, own, weights, "seal", class_from="detections"))
+    assert load_weights(path)[2]["class_from"] == "detections"
+
+
 def test_label_quality_pools_what_min_support_keeps(setup, tmp_path):
     # A label stage whose map labels are the truth itself: every label pairs (precision and recall 1); with
     # --min-support 0.5 only home_a's object 7 (4 of the 16 true objects) is kept, all of it right.

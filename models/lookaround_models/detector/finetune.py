@@ -137,6 +137,11 @@ class Args:
     this share of the keyframes they are labelled in (a detection of the frame, any class, whose box
     overlaps the label's at IoU >= 0.5; the labels' ``detections.json``, as ``lookaround reconcile`` writes
     it). 0 keeps every object (the paper)."""
+    class_from: str = "map"
+    """Map labels only (ours, seal): where an object's class comes from. ``map`` (the paper): ȳ_u, the map's
+    max rule, and λ̄_u, the map's mean softmax. ``detections``: from the frames' own detections that confirm
+    the object (as ``--min-support`` counts them): λ̄_u becomes the mean of their class scores (background
+    included) and ȳ_u its largest class; objects no detection confirms keep the map's."""
     shuffle_labels: bool = False
     """A control, not a method: every label's class becomes another one (seeded), λ̄ one-hot on it; the
     candidate the nightly job's gate must refuse."""
@@ -146,8 +151,12 @@ class PseudoLabels(DetectionDataset):
     """A pseudo-label dataset: targets also carry ``object_keys`` (a dataset-wide index of (session, u); -1
     where unknown) and ``soft`` (λ̄ in torchvision's order, [N, 7]); images know their ``session``."""
 
-    def __init__(self, root: Path, shuffle_seed: int | None = None, min_support: float = 0.0):
+    def __init__(
+        self, root: Path, shuffle_seed: int | None = None, min_support: float = 0.0, class_from: str = "map"
+    ):
         super().__init__(root)
+        if class_from not in ("map", "detections"):
+            raise SystemExit(f"--class-from {class_from!r}: expected map or detections")
         if shuffle_seed is not None:
             shuffle_classes(self.anns, shuffle_seed)
         self.session_of: dict[int, str] = {}
@@ -155,13 +164,25 @@ class PseudoLabels(DetectionDataset):
             self.session_of[image_id] = str(im.get("session", im.get("seed", "")))
         self.support: dict[tuple[str, int], float] = {}
         """Per object (session, u), share of its labelled frames a detection confirms (``min_support``)."""
-        if min_support > 0:
+        self.reclassed = 0
+        """Objects whose class ``class_from = detections`` changed."""
+        if min_support > 0 or class_from == "detections":
             path = self.root / "detections.json"
             if not path.exists():
-                raise SystemExit(
-                    f"--min-support {min_support:g}: {path} missing (lookaround reconcile writes it)"
-                )
-            self.support = detection_support(self.anns, self.session_of, json.loads(path.read_text()))
+                what = f"--min-support {min_support:g}" if min_support > 0 else "--class-from detections"
+                raise SystemExit(f"{what}: {path} missing (lookaround reconcile writes it)")
+            detections = json.loads(path.read_text())
+            votes = None
+            if class_from == "detections":
+                if missing := sum(1 for d in detections if "class_scores" not in d):
+                    raise SystemExit(
+                        f"--class-from detections: {missing} detections in {path} have no class_scores"
+                    )
+                votes = {}
+            self.support = detection_support(self.anns, self.session_of, detections, votes=votes)
+            if votes is not None:
+                self.reclassed = reclass(self.anns, self.session_of, votes)
+        if min_support > 0:
             for image_id, anns in self.anns.items():
                 session = self.session_of[image_id]
                 anns[:] = [a for a in anns if self.support[(session, _object_id(a))] >= min_support]
@@ -201,23 +222,60 @@ def _object_id(a: dict) -> int:
 
 
 def detection_support(
-    anns: dict[int, list[dict]], session_of: dict[int, str], detections: list[dict], iou: float = 0.5
+    anns: dict[int, list[dict]],
+    session_of: dict[int, str],
+    detections: list[dict],
+    iou: float = 0.5,
+    votes: dict[tuple[str, int], list[list[float]]] | None = None,
 ) -> dict[tuple[str, int], float]:
     """Per object (session, u) of the labels ``anns``, the share of the frames it is labelled in where one
-    of the frame's ``detections`` (COCO results: ``image_id``, ``bbox``) overlaps its label box at ``iou``."""
-    by_image: dict[int, list[list[float]]] = {}
+    of the frame's ``detections`` (COCO results: ``image_id``, ``bbox``) overlaps its label box at ``iou``.
+    With ``votes``, each such frame's best-overlapping detection's ``class_scores`` are appended to the
+    object's list there."""
+    by_image: dict[int, list[dict]] = {}
     for d in detections:
-        by_image.setdefault(d["image_id"], []).append(d["bbox"])
+        by_image.setdefault(d["image_id"], []).append(d)
     seen: dict[tuple[str, int], list[int]] = {}
     for image_id, labels in anns.items():
         frame = by_image.get(image_id)
         if labels and frame:
-            overlap = box_iou(_xyxy([a["bbox"] for a in labels]), _xyxy(frame)).max(dim=1).values
+            overlap = box_iou(_xyxy([a["bbox"] for a in labels]), _xyxy([d["bbox"] for d in frame]))
+            best, which = overlap.max(dim=1)
         for k, a in enumerate(labels):
-            hits = seen.setdefault((session_of[image_id], _object_id(a)), [0, 0])
-            hits[0] += int(bool(frame) and overlap[k] >= iou)
+            key = (session_of[image_id], _object_id(a))
+            hits = seen.setdefault(key, [0, 0])
+            confirmed = bool(frame) and best[k] >= iou
+            hits[0] += int(confirmed)
             hits[1] += 1
+            if confirmed and votes is not None:
+                votes.setdefault(key, []).append(list(frame[int(which[k])]["class_scores"]))
     return {key: hit / n for key, (hit, n) in seen.items()}
+
+
+def reclass(
+    anns: dict[int, list[dict]], session_of: dict[int, str], votes: dict[tuple[str, int], list[list[float]]]
+) -> int:
+    """``--class-from detections``, in place: each voted object's labels get λ̄ = the mean of its votes'
+    class scores (map order, background last) and ȳ = its largest class. Returns the objects whose class
+    changed."""
+    mean = {key: np.mean(np.asarray(v, dtype=np.float64), axis=0) for key, v in votes.items()}
+    for key, m in mean.items():
+        if m.shape != (NUM_SCORES,):
+            raise ValueError(
+                f"object {key}: detections with {m.shape[0]} class scores, expected {NUM_SCORES}"
+            )
+    changed: set[tuple[str, int]] = set()
+    for image_id, labels in anns.items():
+        for a in labels:
+            key = (session_of[image_id], _object_id(a))
+            if key not in mean:
+                continue
+            hard = int(np.argmax(mean[key][: NUM_SCORES - 1]))
+            if hard != a["category_id"]:
+                changed.add(key)
+            a["category_id"] = hard
+            a["mean_class_scores"] = mean[key].tolist()
+    return len(changed)
 
 
 def _xyxy(boxes: list[list[float]]) -> torch.Tensor:
@@ -410,7 +468,10 @@ def finetune(args: Args) -> Path | None:
             labels_root = self_training_labels(model, Path(args.labels), out, args.self_training_threshold)
     map_labels = args.method in ("ours", "seal")
     dataset = PseudoLabels(
-        labels_root, args.seed if args.shuffle_labels else None, args.min_support if map_labels else 0.0
+        labels_root,
+        args.seed if args.shuffle_labels else None,
+        args.min_support if map_labels else 0.0,
+        args.class_from if map_labels else "map",
     )
     if not len(dataset):
         raise SystemExit(f"{labels_root}: no images to fine-tune on")
@@ -452,7 +513,12 @@ def finetune(args: Args) -> Path | None:
         + (
             f"; {len(dataset.support) - len(dataset.keys)} of {len(dataset.support)} objects dropped, "
             f"confirmed by a detection in under {args.min_support:g} of their frames"
-            if dataset.support
+            if args.min_support > 0 and map_labels
+            else ""
+        )
+        + (
+            f"; classes from the confirming detections: {dataset.reclassed} objects changed class"
+            if args.class_from == "detections" and map_labels
             else ""
         )
         + ("; CLASSES SHUFFLED (a control)" if args.shuffle_labels else ""),
@@ -551,6 +617,7 @@ def finetune(args: Args) -> Path | None:
                 else {}
             ),
             "min_support": args.min_support if map_labels else 0.0,
+            "class_from": args.class_from if map_labels else "map",
             "steps": step,
             "epochs": args.epochs,
             "seed": args.seed,

@@ -74,7 +74,10 @@ FINETUNE_REFERENCE = {
     "flip": True,
     "shuffle_labels": False,
     "min_support": 0.0,
+    "class_from": "map",
 }
+#: The reference's fields only the methods on map labels read (ours, seal and the loss variants).
+MAP_LABELS_ONLY = ("min_support", "class_from")
 #: The reference's fields only ``--method ours`` reads.
 OURS_ONLY = (
     "alpha",
@@ -145,7 +148,9 @@ def finetune_params(
         for k in FINETUNE_REFERENCE
         if (base == "ours" or k not in OURS_ONLY)
         and (base == "self-training" or k != "self_training_threshold")
-        and (method in ("ours", "seal", *LOSS_VARIANTS) or k != "min_support")  # map labels only
+        and (
+            method in ("ours", "seal", *LOSS_VARIANTS) or k not in ("min_support", "class_from")
+        )  # map labels
         and k not in variant  # the variant sets it whatever the flags say
         and not any(k in gated and run[gate] == 0 for gate, gated in GATED.items())
     ]
@@ -503,7 +508,7 @@ def run_finetune(p: dict, out: Path) -> dict:
     base, variant = _base_method(method)
     flags = {**FINETUNE_REFERENCE, **p["flags"], **variant}
     labels = Path(p["_label_dir"]) / ("truth" if method == "ground-truth" else "pseudo")
-    if flags["min_support"] > 0:
+    if flags["min_support"] > 0 or flags["class_from"] == "detections":
         pseudo_detections(Path(p["_label_dir"]))
     args = FinetuneArgs(
         weights=p["_weights"],
