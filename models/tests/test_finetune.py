@@ -323,7 +323,7 @@ def test_class_from_detections_takes_the_confirming_detections_mean(setup, tmp_p
                 )
     assert after.reclassed == len(changed)
     assert len(after.keys) == len(before.keys)  # no object dropped without --min-support
-    with pytest.raises(SystemExit, match="--class-from 'votes': expected map or detections"):
+    with pytest.raises(SystemExit, match="--class-from 'votes': expected one of map, detections"):
         finetune.PseudoLabels(own, class_from="votes")
     with pytest.raises(SystemExit, match=r"--class-from detections: .*detections\.json missing"):
         finetune.PseudoLabels(labels, class_from="detections")

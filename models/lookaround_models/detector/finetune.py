@@ -69,6 +69,8 @@ from lookaround_models.detector.model import detect, from_map_order, load_weight
 METHODS = ("ours", "seal", "self-training")
 DISTIL_OVER = ("foreground", "sampled")
 TRIPLET_ON = ("rois", "labels")
+#: Where a map label's class comes from (``--class-from``).
+CLASS_FROM = ("map", "detections")
 LOSS_TERMS = (
     "loss_objectness",
     "loss_rpn_box_reg",
@@ -155,8 +157,8 @@ class PseudoLabels(DetectionDataset):
         self, root: Path, shuffle_seed: int | None = None, min_support: float = 0.0, class_from: str = "map"
     ):
         super().__init__(root)
-        if class_from not in ("map", "detections"):
-            raise SystemExit(f"--class-from {class_from!r}: expected map or detections")
+        if class_from not in CLASS_FROM:
+            raise SystemExit(f"--class-from {class_from!r}: expected one of {', '.join(CLASS_FROM)}")
         if shuffle_seed is not None:
             shuffle_classes(self.anns, shuffle_seed)
         self.session_of: dict[int, str] = {}
@@ -448,6 +450,7 @@ def check(args: Args) -> None:
         ("method", args.method, METHODS),
         ("triplet-on", args.triplet_on, TRIPLET_ON),
         ("distil-over", args.distil_over, DISTIL_OVER),
+        ("class-from", args.class_from, CLASS_FROM),
     ):
         if value not in choices:
             raise SystemExit(f"--{flag} {value!r}: expected one of {', '.join(choices)}")
