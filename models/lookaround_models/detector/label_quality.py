@@ -4,9 +4,9 @@
 
 Each directory is a label stage of ``lookaround-table1`` or ``detector.compare`` (``pseudo/``: the map's
 labels and the frames' raw detections; ``truth/``: the simulator's truth of the same frames). Per
-``--min-support`` value, the labels ``lookaround-finetune --min-support`` would train on are paired one to one
-with the true objects at mask IoU >= 0.5 (``stages.label_quality``, as the table's "What the labels were
-worth"); the counts are pooled over the directories. ``--under`` adds, per value, what lies under the labels:
+``--min-support`` value, the labels ``lookaround-finetune --min-support`` would train on (their classes as its
+``--class-from`` would make them) are paired one to one with the true objects at mask IoU >= 0.5
+(``stages.label_quality``, as the table's "What the labels were worth"); the counts are pooled over the directories. ``--under`` adds, per value, what lies under the labels:
 the simulator instance most of each label's pixels fall on (from the collection's per-keyframe instance ids) —
 a target object (its class right or wrong), a distractor (by kind) or background (walls and floor) — with
 the labels' median area.
@@ -19,18 +19,18 @@ from pathlib import Path
 
 import numpy as np
 
-from lookaround_models.detector.finetune import PseudoLabels
+from lookaround_models.detector.finetune import CLASS_FROM, PseudoLabels
 from lookaround_models.detector.stages import label_quality, pseudo_detections
 
 
-def pooled(label_dirs: list[Path], min_support: float) -> dict:
+def pooled(label_dirs: list[Path], min_support: float, class_from: str = "map") -> dict:
     """Labels, true objects, pairs and same-class pairs summed over ``label_dirs``, and the rates."""
     total = {"labels": 0, "truth": 0, "pairs": 0, "same_class": 0, "images": 0}
     for d in label_dirs:
-        if min_support > 0:
+        if min_support > 0 or class_from != "map":
             pseudo_detections(d)
         truth = json.loads((d / "truth" / "annotations.json").read_text())
-        kept = PseudoLabels(d / "pseudo", min_support=min_support)
+        kept = PseudoLabels(d / "pseudo", min_support=min_support, class_from=class_from)
         labels = {"annotations": [a for i in kept.ids for a in kept.anns[i]]}
         for k, n in label_quality(labels, truth)["counts"].items():
             total[k] += n
@@ -43,7 +43,7 @@ def pooled(label_dirs: list[Path], min_support: float) -> dict:
     }
 
 
-def under(label_dirs: list[Path], min_support: float) -> dict[str, list[int]]:
+def under(label_dirs: list[Path], min_support: float, class_from: str = "map") -> dict[str, list[int]]:
     """Label areas (pixels) by what lies under most of each label's pixels, pooled over ``label_dirs``: keys
     ``target, class right``, ``target, class wrong``, ``distractor <kind>`` and ``background``."""
     from faster_coco_eval.core import mask as mask_util
@@ -54,9 +54,9 @@ def under(label_dirs: list[Path], min_support: float) -> dict[str, list[int]]:
         sessions = json.loads((collect / "sessions.json").read_text())["sessions"]
         home = {s["session"]: s["seed"] for s in sessions}
         lines: dict[int, dict[int, dict]] = {}
-        if min_support > 0:
+        if min_support > 0 or class_from != "map":
             pseudo_detections(d)
-        kept = PseudoLabels(d / "pseudo", min_support=min_support)
+        kept = PseudoLabels(d / "pseudo", min_support=min_support, class_from=class_from)
         coco = json.loads((d / "pseudo" / "annotations.json").read_text())
         images = {im["id"]: im for im in coco["images"]}
         for a in (a for i in kept.ids for a in kept.anns[i]):
@@ -89,16 +89,19 @@ def main(argv: list[str] | None = None) -> None:
         "label_dirs", nargs="+", type=Path, help="label stage directories (pseudo/ and truth/)"
     )
     parser.add_argument("--min-support", default="0,0.2", help="comma-separated values to compare (0,0.2)")
+    parser.add_argument(
+        "--class-from", default="map", choices=CLASS_FROM, help="the labels' class, as lookaround-finetune's"
+    )
     parser.add_argument("--under", action="store_true", help="also what lies under the labels, per value")
     args = parser.parse_args(argv)
     dirs = [d for d in args.label_dirs if (d / "truth" / "annotations.json").exists()]
     if not dirs:
         raise SystemExit("no label stage directory (with pseudo/ and truth/) among the arguments")
-    print(f"{len(dirs)} label stages")
+    print(f"{len(dirs)} label stages, classes from the {args.class_from}")
     print("| --min-support | labels per frame | precision | recall | class of the pairs |")
     print("|---:|---:|---:|---:|---:|")
     for value in (float(v) for v in args.min_support.split(",")):
-        q = pooled(dirs, value)
+        q = pooled(dirs, value, args.class_from)
         print(
             f"| {value:g} | {q['labels_per_image']:.2f} | {q['precision']:.3f} | {q['recall']:.3f} "
             f"| {q['class_accuracy']:.3f} |"
@@ -107,7 +110,7 @@ def main(argv: list[str] | None = None) -> None:
     if not args.under:
         return
     for value in (float(v) for v in args.min_support.split(",")):
-        areas = under(dirs, value)
+        areas = under(dirs, value, args.class_from)
         total = sum(len(v) for v in areas.values())
         print(f"\nWhat lies under the labels, --min-support {value:g} ({total} labels):\n")
         print("| under most of the label's pixels | labels | share | median area (px) |")
