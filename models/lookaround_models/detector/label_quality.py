@@ -6,10 +6,10 @@ Each directory is a label stage of ``lookaround-table1`` or ``detector.compare``
 labels and the frames' raw detections; ``truth/``: the simulator's truth of the same frames). Per
 ``--min-support`` value, the labels ``lookaround-finetune --min-support`` would train on (their classes as its
 ``--class-from`` would make them) are paired one to one with the true objects at mask IoU >= 0.5
-(``stages.label_quality``, as the table's "What the labels were worth"); the counts are pooled over the directories. ``--under`` adds, per value, what lies under the labels:
-the simulator instance most of each label's pixels fall on (from the collection's per-keyframe instance ids) —
-a target object (its class right or wrong), a distractor (by kind) or background (walls and floor) — with
-the labels' median area.
+(``stages.label_quality``, as the table's "What the labels were worth"); the counts are pooled over the
+directories. ``--under`` adds, per value, what lies under the labels: the simulator instance most of each
+label's pixels fall on (from the collection's per-keyframe instance ids) — a target object (its class right
+or wrong), a distractor (by kind) or background (walls and floor) — with the labels' median area.
 """
 
 import argparse
