@@ -159,8 +159,6 @@ class PseudoLabels(DetectionDataset):
         super().__init__(root)
         if class_from not in CLASS_FROM:
             raise SystemExit(f"--class-from {class_from!r}: expected one of {', '.join(CLASS_FROM)}")
-        if shuffle_seed is not None:
-            shuffle_classes(self.anns, shuffle_seed)
         self.session_of: dict[int, str] = {}
         for image_id, im in self.images.items():
             self.session_of[image_id] = str(im.get("session", im.get("seed", "")))
@@ -184,6 +182,8 @@ class PseudoLabels(DetectionDataset):
             self.support = detection_support(self.anns, self.session_of, detections, votes=votes)
             if votes is not None:
                 self.reclassed = reclass(self.anns, self.session_of, votes)
+        if shuffle_seed is not None:  # the control's classes are wrong whatever gave them
+            shuffle_classes(self.anns, shuffle_seed)
         if min_support > 0:
             for image_id, anns in self.anns.items():
                 session = self.session_of[image_id]
