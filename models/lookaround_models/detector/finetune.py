@@ -165,7 +165,7 @@ class PseudoLabels(DetectionDataset):
         self.support: dict[tuple[str, int], float] = {}
         """Per object (session, u), share of its labelled frames a detection confirms (``min_support``)."""
         self.reclassed = 0
-        """Objects whose class ``class_from = detections`` changed."""
+        """Confirmed objects whose class ``class_from = detections`` changed (before any ``min_support``)."""
         if min_support > 0 or class_from == "detections":
             path = self.root / "detections.json"
             if not path.exists():
@@ -249,7 +249,7 @@ def detection_support(
             confirmed = bool(frame) and best[k] >= iou
             hits[0] += int(confirmed)
             hits[1] += 1
-            if confirmed and votes is not None:
+            if confirmed and votes is not None and key[1] >= 0:  # a label of no map object votes for none
                 votes.setdefault(key, []).append(list(frame[int(which[k])]["class_scores"]))
     return {key: hit / n for key, (hit, n) in seen.items()}
 
@@ -520,7 +520,7 @@ def finetune(args: Args) -> Path | None:
             else ""
         )
         + (
-            f"; classes from the confirming detections: {dataset.reclassed} objects changed class"
+            f"; classes from the confirming detections: {dataset.reclassed} confirmed objects changed class"
             if args.class_from == "detections" and map_labels
             else ""
         )

@@ -46,7 +46,9 @@ def measure(args: Args) -> dict[str, dict[str, list[float]]]:
     model.train()
     if not args.train_backbone:
         model.backbone.eval()  # frozen, as the fine-tune runs it: its norm layers too
-    dataset = finetune.PseudoLabels(Path(args.labels))
+    dataset = finetune.PseudoLabels(
+        Path(args.labels), args.seed if args.shuffle_labels else None, args.min_support, args.class_from
+    )
     projector = nn.Linear(config.box_head_dim, args.projector_dim) if args.triplet_weight > 0 else None
     named = dict(model.named_parameters())
     groups = {

@@ -148,9 +148,7 @@ def finetune_params(
         for k in FINETUNE_REFERENCE
         if (base == "ours" or k not in OURS_ONLY)
         and (base == "self-training" or k != "self_training_threshold")
-        and (
-            method in ("ours", "seal", *LOSS_VARIANTS) or k not in ("min_support", "class_from")
-        )  # map labels
+        and (method in ("ours", "seal", *LOSS_VARIANTS) or k not in MAP_LABELS_ONLY)  # map labels
         and k not in variant  # the variant sets it whatever the flags say
         and not any(k in gated and run[gate] == 0 for gate, gated in GATED.items())
     ]

@@ -7,7 +7,8 @@
 same cells (the label stages of the main table's policies in ``--out-dir``/cache, each fine-tuned with the
 cell's settings and the label's seed) with an evaluation on the validation homes instead, in the same cache:
 a fine-tune the grid already ran is found there, and one run here is found by the grid when its flags become
-the default. A variant is a method, then ``:field=value`` for ``lookaround-finetune`` fields. Prints each
+the default. Run it on seeds whose grid cells are done: two processes on one stage would write one directory.
+A variant is a method, then ``:field=value`` for ``lookaround-finetune`` fields. Prints each
 variant's mean and its paired difference (by label stage, 95 % t-interval) to the first variant.
 """
 
@@ -17,8 +18,18 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lookaround_models.cli import dataclass_parser
-from lookaround_models.detector.stages import Runner, Task, digest, finetune_params, paired
+from lookaround_models.detector.stages import (
+    LOSS_VARIANTS,
+    METHODS,
+    Runner,
+    Task,
+    digest,
+    finetune_params,
+    paired,
+)
 from lookaround_models.table1 import MODELS_DIR, SCALES
+
+ALL_METHODS = (*METHODS, *LOSS_VARIANTS)
 
 
 @dataclass
@@ -34,6 +45,7 @@ class Args:
     variants: str = "self-training,seal,ours"
     """Comma-separated variants, the first the reference: METHOD[:FIELD=VALUE...]."""
     weights: str = "models/detector/offtheshelf.pt"
+    """The off-the-shelf detector the grid's cells start from."""
     val_homes: int = 6
     """The validation set: this many val homes, every 6th frame of 300 steps (as perception.md's val-B)."""
     port: int = 8650
@@ -43,18 +55,30 @@ class Args:
 def variant(text: str) -> tuple[str, dict]:
     """``METHOD[:FIELD=VALUE...]`` -> the method and its flags (numbers and booleans as JSON)."""
     method, *fields = text.split(":")
+    if method not in ALL_METHODS:
+        raise SystemExit(f"--variants {text!r}: method {method!r}, expected one of {', '.join(ALL_METHODS)}")
     flags = {}
     for f in fields:
         key, _, value = f.partition("=")
-        flags[key] = json.loads(value) if value[:1].isdigit() or value in ("true", "false") else value
+        try:
+            flags[key] = json.loads(value)
+        except json.JSONDecodeError:
+            flags[key] = value
     return method, flags
 
 
 def main(argv: list[str] | None = None) -> None:
     args = Args(**vars(dataclass_parser(Args, __doc__).parse_args(argv)))
+    if args.scale not in SCALES:
+        raise SystemExit(f"--scale {args.scale!r}: expected one of {', '.join(SCALES)}")
     s = SCALES[args.scale]
+    names = args.variants.split(",")
+    for v in names:
+        variant(v)  # a bad method is named before the validation set is built
     root = str(Path(args.out_dir).resolve())
     weights = Path(args.weights).resolve()
+    if not weights.is_file():
+        raise SystemExit(f"--weights {args.weights}: no such file")
     wdigest = digest(weights)
     runner = Runner(1, "", "val-cells")
     val = Task(
@@ -71,13 +95,21 @@ def main(argv: list[str] | None = None) -> None:
     labels = []
     for d in sorted((Path(root) / "cache" / "label").glob("*/result.json")):
         t = Task("label", json.loads((d.parent / "params.json").read_text()), root)
-        collect = json.loads((Path(t.params["_collect_dir"]) / "params.json").read_text())
-        seed = collect["first_home"] // s.homes
-        if collect["policy"] in s.policies and seed in seeds:
+        collect_params = Path(t.params.get("_collect_dir", "")) / "params.json"
+        if t.key != d.parent.name or not collect_params.exists():  # not a grid's label stage
+            continue
+        c = json.loads(collect_params.read_text())
+        seed = c["first_home"] // s.homes
+        ours = (c["homes"], c["steps"], t.params["frames"], c["weights_digest"]) == (
+            s.homes,
+            s.steps,
+            s.frames,
+            wdigest,
+        )
+        if ours and c["policy"] in s.policies and seed in seeds:  # this scale's main table, this detector
             labels.append((t, seed))
     if not labels:
         raise SystemExit(f"val-cells: no label stage of seeds {sorted(seeds)} in {root}/cache/label")
-    names = args.variants.split(",")
     tasks = []
     for t, seed in labels:
         for v in names:
