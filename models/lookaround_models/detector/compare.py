@@ -25,8 +25,7 @@ from pathlib import Path
 
 from lookaround_models.cli import dataclass_parser
 from lookaround_models.detector.stages import (
-    LOSS_VARIANTS,
-    METHODS,
+    ALL_METHODS,
     Runner,
     Task,
     digest,
@@ -34,8 +33,6 @@ from lookaround_models.detector.stages import (
     mean_sd,
     paired,
 )
-
-ALL_METHODS = (*METHODS, *LOSS_VARIANTS)
 
 
 @dataclass

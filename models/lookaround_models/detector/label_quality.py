@@ -20,17 +20,22 @@ from pathlib import Path
 import numpy as np
 
 from lookaround_models.detector.finetune import CLASS_FROM, PseudoLabels
-from lookaround_models.detector.stages import label_quality, pseudo_detections
+from lookaround_models.detector.stages import keyframe_truth, label_quality, pseudo_detections
+
+
+def kept_labels(label_dir: Path, min_support: float, class_from: str) -> PseudoLabels:
+    """The map labels of a label stage that ``lookaround-finetune`` would train on with these flags."""
+    if min_support > 0 or class_from != "map":
+        pseudo_detections(label_dir)  # what both rules read
+    return PseudoLabels(label_dir / "pseudo", min_support=min_support, class_from=class_from)
 
 
 def pooled(label_dirs: list[Path], min_support: float, class_from: str = "map") -> dict:
     """Labels, true objects, pairs and same-class pairs summed over ``label_dirs``, and the rates."""
     total = {"labels": 0, "truth": 0, "pairs": 0, "same_class": 0, "images": 0}
     for d in label_dirs:
-        if min_support > 0 or class_from != "map":
-            pseudo_detections(d)
         truth = json.loads((d / "truth" / "annotations.json").read_text())
-        kept = PseudoLabels(d / "pseudo", min_support=min_support, class_from=class_from)
+        kept = kept_labels(d, min_support, class_from)
         labels = {"annotations": [a for i in kept.ids for a in kept.anns[i]]}
         for k, n in label_quality(labels, truth)["counts"].items():
             total[k] += n
@@ -50,34 +55,24 @@ def under(label_dirs: list[Path], min_support: float, class_from: str = "map") -
 
     out: dict[str, list[int]] = {}
     for d in label_dirs:
-        collect = Path(json.loads((d / "params.json").read_text())["_collect_dir"])
-        sessions = json.loads((collect / "sessions.json").read_text())["sessions"]
-        home = {s["session"]: s["seed"] for s in sessions}
-        lines: dict[int, dict[int, dict]] = {}
-        if min_support > 0 or class_from != "map":
-            pseudo_detections(d)
-        kept = PseudoLabels(d / "pseudo", min_support=min_support, class_from=class_from)
-        coco = json.loads((d / "pseudo" / "annotations.json").read_text())
-        images = {im["id"]: im for im in coco["images"]}
-        for a in (a for i in kept.ids for a in kept.anns[i]):
-            im = images[a["image_id"]]
-            seed = home[im["session"]]
-            if seed not in lines:
-                text = (collect / "truth" / str(seed) / "truth.jsonl").read_text()
-                lines[seed] = {(t := json.loads(x))["sequence"]: t for x in text.splitlines() if x}
-            line = lines[seed][im["sequence"]]
-            ids = np.load(collect / "truth" / str(seed) / line["instance_ids"])
-            pixels = ids[mask_util.decode(a["segmentation"]).astype(bool)]
-            values, counts = np.unique(pixels, return_counts=True)
-            top = int(values[np.argmax(counts)]) if counts.size else 0
-            inst = {i["instance_id"]: i for i in line["instances"]}.get(top)
-            if inst is None:
-                what = "background"
-            elif inst["class_id"] is None:
-                what = f"distractor {inst['kind']}"
-            else:
-                what = f"target, class {'right' if inst['class_id'] == a['category_id'] else 'wrong'}"
-            out.setdefault(what, []).append(int(a["area"]))
+        truth_of = keyframe_truth(Path(json.loads((d / "params.json").read_text())["_collect_dir"]))
+        kept = kept_labels(d, min_support, class_from)
+        for image_id in kept.ids:
+            if not kept.anns[image_id]:
+                continue
+            line, ids = truth_of(kept.images[image_id])
+            instances = {i["instance_id"]: i for i in line["instances"]}
+            for a in kept.anns[image_id]:
+                pixels = ids[mask_util.decode(a["segmentation"]).astype(bool)]
+                values, counts = np.unique(pixels, return_counts=True)
+                inst = instances.get(int(values[np.argmax(counts)])) if counts.size else None
+                if inst is None:
+                    what = "background"
+                elif inst["class_id"] is None:
+                    what = f"distractor {inst['kind']}"
+                else:
+                    what = f"target, class {'right' if inst['class_id'] == a['category_id'] else 'wrong'}"
+                out.setdefault(what, []).append(int(a["area"]))
     return out
 
 

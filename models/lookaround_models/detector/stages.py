@@ -76,6 +76,8 @@ FINETUNE_REFERENCE = {
     "min_support": 0.0,
     "class_from": "map",
 }
+#: Every method a grid cell can run: the perception methods and the loss-ablation variants.
+ALL_METHODS = (*METHODS, *LOSS_VARIANTS)
 #: The reference's fields only the methods on map labels read (ours, seal and the loss variants).
 MAP_LABELS_ONLY = ("min_support", "class_from")
 #: The reference's fields only ``--method ours`` reads.
@@ -421,17 +423,14 @@ def spread(n: int, k: int) -> list[int]:
     return sorted({round(i * (n - 1) / (k - 1)) for i in range(k)})
 
 
-def truth_labels(coco: dict, collect_dir: Path) -> dict:
-    """The simulator's labels of ``coco``'s images (keyframes of the collection in ``collect_dir``): per image
-    the instance ids and objects in view its home's truth recorded at the frame's sequence."""
-    from lookaround_models.detector.dataset import Args as DatasetArgs
-    from lookaround_models.detector.dataset import annotate_frame
-
+def keyframe_truth(collect_dir: Path) -> Callable[[dict], tuple[dict, np.ndarray]]:
+    """Image record (``session``, ``sequence``, ``width``, ``height``) of a keyframe of the collection in
+    ``collect_dir`` -> its home's truth line at that sequence and the instance ids image, checked."""
     sessions = json.loads((collect_dir / "sessions.json").read_text())["sessions"]
     seed_of = {s["session"]: s["seed"] for s in sessions}
     truth: dict[int, dict[int, dict]] = {}
-    annotations = []
-    for im in coco["images"]:
+
+    def of(im: dict) -> tuple[dict, np.ndarray]:
         seed = seed_of[im["session"]]
         if seed not in truth:
             lines = (collect_dir / "truth" / str(seed) / "truth.jsonl").read_text().splitlines()
@@ -442,6 +441,21 @@ def truth_labels(coco: dict, collect_dir: Path) -> dict:
         ids = np.load(collect_dir / "truth" / str(seed) / line["instance_ids"])
         if ids.shape != (im["height"], im["width"]):
             raise ValueError(f"{collect_dir}: truth {ids.shape} for a {im['width']}x{im['height']} keyframe")
+        return line, ids
+
+    return of
+
+
+def truth_labels(coco: dict, collect_dir: Path) -> dict:
+    """The simulator's labels of ``coco``'s images (keyframes of the collection in ``collect_dir``): per image
+    the instance ids and objects in view its home's truth recorded at the frame's sequence."""
+    from lookaround_models.detector.dataset import Args as DatasetArgs
+    from lookaround_models.detector.dataset import annotate_frame
+
+    truth_of = keyframe_truth(collect_dir)
+    annotations = []
+    for im in coco["images"]:
+        line, ids = truth_of(im)
         annotations += annotate_frame(line, ids, DatasetArgs(), im["id"])
     for i, a in enumerate(annotations, start=1):
         a["id"] = i

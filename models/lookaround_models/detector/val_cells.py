@@ -19,8 +19,7 @@ from pathlib import Path
 
 from lookaround_models.cli import dataclass_parser
 from lookaround_models.detector.stages import (
-    LOSS_VARIANTS,
-    METHODS,
+    ALL_METHODS,
     Runner,
     Task,
     digest,
@@ -28,8 +27,6 @@ from lookaround_models.detector.stages import (
     paired,
 )
 from lookaround_models.table1 import MODELS_DIR, SCALES
-
-ALL_METHODS = (*METHODS, *LOSS_VARIANTS)
 
 
 @dataclass
