@@ -1,7 +1,6 @@
-"""val_cells' variants: a method and lookaround-finetune fields, typed as the grid keys them."""
+"""The variants of val_cells and compare: a method and lookaround-finetune fields, typed as the grid keys."""
 
-from lookaround_models.detector.stages import FINETUNE_REFERENCE
-from lookaround_models.detector.val_cells import variant
+from lookaround_models.detector.stages import FINETUNE_REFERENCE, variant
 
 
 def test_a_variant_is_a_method_and_typed_fields():

@@ -25,13 +25,13 @@ from pathlib import Path
 
 from lookaround_models.cli import dataclass_parser
 from lookaround_models.detector.stages import (
-    ALL_METHODS,
     Runner,
     Task,
     digest,
     finetune_params,
     mean_sd,
     paired,
+    variant,
 )
 
 
@@ -48,7 +48,9 @@ class Args:
     test: str = "out/det-data/test-B"
     """Test set (reported, never chosen on)."""
     methods: str = "self-training,seal,ours,ground-truth"
-    """Comma-separated methods (also: ours-no-im, ours-a0, ours-a0.1, ours-a1)."""
+    """Comma-separated methods (also: ours-no-im, ours-a0, ours-a0.1, ours-a1), each optionally a variant
+    METHOD:FIELD=VALUE... of lookaround-finetune fields over --finetune-flags (e.g.
+    ours:min_support=0.1:class_from=detections): a method with and without a rule in one comparison."""
     seeds: str = "0,1,2"
     """Comma-separated fine-tune seeds."""
     frames: int = 100_000
@@ -97,8 +99,7 @@ def markdown(results: dict, args: Args, wall_s: float) -> str:
 
 def compare(args: Args) -> Path:
     methods = [m for m in args.methods.split(",") if m]
-    if unknown := set(methods) - set(ALL_METHODS):
-        raise SystemExit(f"--methods {sorted(unknown)}: expected some of {', '.join(ALL_METHODS)}")
+    variants = {m: variant(m) for m in methods}  # a bad method is named before anything runs
     sessions = Path(args.sessions)
     if not (sessions / "sessions.json").is_file():
         raise SystemExit(f"--sessions {sessions}: no sessions.json (a detector.explore output directory)")
@@ -122,8 +123,9 @@ def compare(args: Args) -> Path:
         cells = {}
         for seed in [int(s) for s in args.seeds.split(",")]:
             for method in methods:
+                base, vflags = variants[method]
                 ft = finetune_params(
-                    label, method, seed, args.epochs, args.batch_size, (weights, wdigest), flags
+                    label, base, seed, args.epochs, args.batch_size, (weights, wdigest), {**flags, **vflags}
                 )
                 cells[method, seed] = Task(
                     "cell", {"finetune": ft, "evaluate": evaluate, "_root": root}, root

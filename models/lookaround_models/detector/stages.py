@@ -109,6 +109,22 @@ def _base_method(method: str) -> tuple[str, dict]:
     return method, {}
 
 
+def variant(text: str) -> tuple[str, dict]:
+    """``METHOD[:FIELD=VALUE...]`` -> the method and its ``lookaround-finetune`` flags (values parsed as JSON,
+    else kept as strings); a method not in ``ALL_METHODS`` is a clear error."""
+    method, *fields = text.split(":")
+    if method not in ALL_METHODS:
+        raise SystemExit(f"variant {text!r}: method {method!r}, expected one of {', '.join(ALL_METHODS)}")
+    flags = {}
+    for f in fields:
+        key, _, value = f.partition("=")
+        try:
+            flags[key] = json.loads(value)
+        except json.JSONDecodeError:
+            flags[key] = value
+    return method, flags
+
+
 def _typed(field: str, value):
     """A fine-tune flag's value as the type of its field (1 and 1.0 are one run; "false" is not a bool)."""
     kind = type(FINETUNE_REFERENCE[field])

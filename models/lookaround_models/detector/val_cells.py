@@ -19,12 +19,12 @@ from pathlib import Path
 
 from lookaround_models.cli import dataclass_parser
 from lookaround_models.detector.stages import (
-    ALL_METHODS,
     Runner,
     Task,
     digest,
     finetune_params,
     paired,
+    variant,
 )
 from lookaround_models.table1 import MODELS_DIR, SCALES
 
@@ -47,21 +47,6 @@ class Args:
     """The validation set: this many val homes, every 6th frame of 300 steps (as perception.md's val-B)."""
     port: int = 8650
     """UDP port of the validation set's recording (loopback)."""
-
-
-def variant(text: str) -> tuple[str, dict]:
-    """``METHOD[:FIELD=VALUE...]`` -> the method and its flags (numbers and booleans as JSON)."""
-    method, *fields = text.split(":")
-    if method not in ALL_METHODS:
-        raise SystemExit(f"--variants {text!r}: method {method!r}, expected one of {', '.join(ALL_METHODS)}")
-    flags = {}
-    for f in fields:
-        key, _, value = f.partition("=")
-        try:
-            flags[key] = json.loads(value)
-        except json.JSONDecodeError:
-            flags[key] = value
-    return method, flags
 
 
 def main(argv: list[str] | None = None) -> None:
