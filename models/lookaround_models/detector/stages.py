@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import fcntl
 import hashlib
 import json
 import math
@@ -230,19 +231,39 @@ class Task:
 
 
 def execute(task: Task) -> dict:
-    """Runs ``task`` unless its result is cached; its prints go to its ``log``."""
+    """Runs ``task`` unless its result is cached; its prints go to its ``log``. The stage's directory is
+    locked while it runs (``flock`` on its ``lock`` file, released by the kernel if the process dies), so a
+    second process that needs the same stage (two grids, or ``val_cells`` beside ``lookaround-table1``, on
+    one cache) waits for the first and takes its result instead of writing the same directory."""
     done = task.result()
     if done is not None:
         return {**done, "_cached": True}
     task.dir.mkdir(parents=True, exist_ok=True)
-    (task.dir / "params.json").write_text(json.dumps(task.params, indent=1, sort_keys=True, default=str))
-    t0 = time.monotonic()
-    with open(task.dir / "log", "a") as log, contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
-        result = STAGES[task.stage](task.params, task.dir)
-    result = {**result, "wall_s": round(time.monotonic() - t0, 1)}
-    tmp = task.dir / "result.json.tmp"
-    tmp.write_text(json.dumps(result, indent=1))
-    os.replace(tmp, task.dir / "result.json")
+    with open(task.dir / "lock", "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            print(
+                f"{task.stage} {task.key}: another process is running it; waiting",
+                file=sys.stderr,
+                flush=True,
+            )
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        done = task.result()  # the other process's, if it finished
+        if done is not None:
+            return {**done, "_cached": True}
+        (task.dir / "params.json").write_text(json.dumps(task.params, indent=1, sort_keys=True, default=str))
+        t0 = time.monotonic()
+        with (
+            open(task.dir / "log", "a") as log,
+            contextlib.redirect_stdout(log),
+            contextlib.redirect_stderr(log),
+        ):
+            result = STAGES[task.stage](task.params, task.dir)
+        result = {**result, "wall_s": round(time.monotonic() - t0, 1)}
+        tmp = task.dir / "result.json.tmp"
+        tmp.write_text(json.dumps(result, indent=1))
+        os.replace(tmp, task.dir / "result.json")
     return {**result, "_cached": False}
 
 

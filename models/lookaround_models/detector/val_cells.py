@@ -7,7 +7,7 @@
 same cells (the label stages of the main table's policies in ``--out-dir``/cache, each fine-tuned with the
 cell's settings and the label's seed) with an evaluation on the validation homes instead, in the same cache:
 a fine-tune the grid already ran is found there, and one run here is found by the grid when its flags become
-the default. Run it on seeds whose grid cells are done: two processes on one stage would write one directory.
+the default. It may run beside the grid: a stage both need is run by one and waited for by the other.
 A variant is a method, then ``:field=value`` for ``lookaround-finetune`` fields. Prints each
 variant's mean and its paired difference (by label stage, 95 % t-interval) to the first variant.
 """
