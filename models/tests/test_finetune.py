@@ -327,6 +327,17 @@ def test_class_from_detections_takes_the_confirming_detections_mean(setup, tmp_p
         finetune.PseudoLabels(own, class_from="votes")
     with pytest.raises(SystemExit, match=r"--class-from detections: .*detections\.json missing"):
         finetune.PseudoLabels(labels, class_from="detections")
+    # With --min-support: only (home_a, 7) (confirmed in 3 of 4 frames) is kept, with its new class and λ̄.
+    both = finetune.PseudoLabels(own, min_support=0.5, class_from="detections")
+    assert set(both.keys) == {("home_a", 7)}
+    kept = [a for i in both.ids for a in both.anns[i]]
+    assert len(kept) == 4 and all(a["category_id"] == 3 for a in kept)
+    for a in kept:
+        np.testing.assert_allclose(a["mean_class_scores"], mean_a, rtol=1e-12)
+    # The shuffled control shuffles the classes the rule gave: every label's class differs from it.
+    control = finetune.PseudoLabels(own, shuffle_seed=0, min_support=0.5, class_from="detections")
+    assert set(control.keys) == {("home_a", 7)}
+    assert all(a["category_id"] != 3 for i in control.ids for a in control.anns[i])
     path = finetune.finetune(args_for(tmp_path, own, weights, "seal", class_from="detections"))
     assert load_weights(path)[2]["class_from"] == "detections"
 
