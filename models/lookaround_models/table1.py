@@ -159,8 +159,8 @@ SCALES = {
     # resumable over sessions (84 cells of ~5 min of a core, 21 collections of ~6 min).
     "medium": Scale(homes=3, steps=200, frames=200, loss_policies=("lookaround-entropy",)),
     # The paper's protocol on a bigger machine: 5 homes x 300 steps per collection (frontier: ~700 keyframes),
-    # 600 kept; the paper kept 7,500 frames per policy.
-    "full": Scale(homes=5, steps=300, frames=600, val_homes=6, loss_policies=MAIN_POLICIES),
+    # 600 kept; the paper kept 7,500 frames per policy. val: 20 homes, as detector.val_cells (perception.md).
+    "full": Scale(homes=5, steps=300, frames=600, val_homes=20, loss_policies=MAIN_POLICIES),
 }
 
 

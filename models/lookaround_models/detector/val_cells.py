@@ -43,8 +43,10 @@ class Args:
     """Comma-separated variants, the first the reference: METHOD[:FIELD=VALUE...]."""
     weights: str = "models/detector/offtheshelf.pt"
     """The off-the-shelf detector the grid's cells start from."""
-    val_homes: int = 6
-    """The validation set: this many val homes, every 6th frame of 300 steps (as perception.md's val-B)."""
+    val_homes: int = 20
+    """The validation set: this many val homes, every 6th frame of 300 steps. 20 homes (1,000 frames, 50
+    toilets, 60 dining tables) since 2026-12-22: the 6 of perception.md's earlier val-B hold 4 toilets and 15
+    tables, and mAP weighs each class alike, so a class's handful of instances swung a choice."""
     port: int = 8650
     """UDP port of the validation set's recording (loopback)."""
 
