@@ -31,6 +31,7 @@ from lookaround_models.detector.stages import (
     finetune_params,
     mean_sd,
     paired,
+    same_runs,
     variant,
 )
 
@@ -130,6 +131,9 @@ def compare(args: Args) -> Path:
                 cells[method, seed] = Task(
                     "cell", {"finetune": ft, "evaluate": evaluate, "_root": root}, root
                 )
+            same_runs(
+                methods, [Task("finetune", cells[m, seed].params["finetune"], root).key for m in methods]
+            )
         runner.map(list(cells.values()), "fine-tune and evaluate")
     finally:
         runner.close()

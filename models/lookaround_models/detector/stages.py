@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import errno
 import fcntl
 import hashlib
 import json
@@ -112,18 +113,37 @@ def _base_method(method: str) -> tuple[str, dict]:
 
 def variant(text: str) -> tuple[str, dict]:
     """``METHOD[:FIELD=VALUE...]`` -> the method and its ``lookaround-finetune`` flags (values parsed as JSON,
-    else kept as strings); a method not in ``ALL_METHODS`` is a clear error."""
+    else kept as strings, then typed as their fields); an unknown method or field, or a value of the wrong
+    type, is a clear error before anything runs."""
     method, *fields = text.split(":")
     if method not in ALL_METHODS:
         raise SystemExit(f"variant {text!r}: method {method!r}, expected one of {', '.join(ALL_METHODS)}")
     flags = {}
     for f in fields:
         key, _, value = f.partition("=")
+        if key not in FINETUNE_REFERENCE:
+            raise SystemExit(
+                f"variant {text!r}: field {key!r}, expected one of {', '.join(FINETUNE_REFERENCE)}"
+            )
         try:
-            flags[key] = json.loads(value)
+            flags[key] = _typed(key, json.loads(value))
         except json.JSONDecodeError:
-            flags[key] = value
+            flags[key] = _typed(key, value)
     return method, flags
+
+
+def same_runs(variants: list[str], keys: list[str]) -> None:
+    """Stops with a clear error where two variants of one label and seed are one fine-tune (``keys``, one per
+    variant): a field its method does not read (``self-training:min_support=0.1``) or that it fixes
+    (``ours-a0:alpha=0.5``) would print the same cell twice under two names."""
+    seen: dict[str, str] = {}
+    for v, k in zip(variants, keys, strict=True):
+        if k in seen:
+            raise SystemExit(
+                f"variants {seen[k]!r} and {v!r} are the same fine-tune (a field the method does not read, "
+                "or fixes)"
+            )
+        seen[k] = v
 
 
 def _typed(field: str, value):
@@ -230,25 +250,39 @@ class Task:
         return json.loads(path.read_text()) if path.exists() else None
 
 
+WAITING = "another process is running it; waiting"
+"""What a stage prints (stderr) while another process holds its lock."""
+_UNLOCKED_WARNED = False
+
+
+def _warn_unlocked(where: Path, e: OSError) -> None:
+    global _UNLOCKED_WARNED
+    if not _UNLOCKED_WARNED:
+        _UNLOCKED_WARNED = True
+        print(f"stages: no flock on {where} ({e}): stages run unlocked here", file=sys.stderr, flush=True)
+
+
 def execute(task: Task) -> dict:
     """Runs ``task`` unless its result is cached; its prints go to its ``log``. The stage's directory is
     locked while it runs (``flock`` on its ``lock`` file, released by the kernel if the process dies), so a
-    second process that needs the same stage (two grids, or ``val_cells`` beside ``lookaround-table1``, on
-    one cache) waits for the first and takes its result instead of writing the same directory."""
+    second process that needs the same stage (``val_cells`` or ``compare`` beside ``lookaround-table1`` on one
+    cache) waits for the first and takes its result instead of writing the same directory. Across machines
+    that needs a shared filesystem with ``flock``; where it has none, stages run unlocked (one warning). The
+    tools' own summary files (``results.json``, ``table1.md``) are written by whichever process ends last."""
     done = task.result()
     if done is not None:
         return {**done, "_cached": True}
     task.dir.mkdir(parents=True, exist_ok=True)
-    with open(task.dir / "lock", "w") as lock:
+    with open(task.dir / "lock", "a") as lock:
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            print(
-                f"{task.stage} {task.key}: another process is running it; waiting",
-                file=sys.stderr,
-                flush=True,
-            )
+            print(f"{task.stage} {task.key}: {WAITING}", file=sys.stderr, flush=True)
             fcntl.flock(lock, fcntl.LOCK_EX)
+        except OSError as e:  # a filesystem without flock (ENOLCK, EOPNOTSUPP): run as before the lock
+            if e.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS):
+                raise
+            _warn_unlocked(task.dir, e)
         done = task.result()  # the other process's, if it finished
         if done is not None:
             return {**done, "_cached": True}

@@ -24,6 +24,7 @@ from lookaround_models.detector.stages import (
     digest,
     finetune_params,
     paired,
+    same_runs,
     variant,
 )
 from lookaround_models.table1 import MODELS_DIR, SCALES
@@ -44,9 +45,9 @@ class Args:
     weights: str = "models/detector/offtheshelf.pt"
     """The off-the-shelf detector the grid's cells start from."""
     val_homes: int = 20
-    """The validation set: this many val homes, every 6th frame of 300 steps. 20 homes (1,000 frames, 50
-    toilets, 60 dining tables) since 2026-12-22: the 6 of perception.md's earlier val-B hold 4 toilets and 15
-    tables, and mAP weighs each class alike, so a class's handful of instances swung a choice."""
+    """The validation set: this many val homes, every 6th frame of 300 steps. 20 homes (1,000 frames; 50
+    toilet and 60 dining-table annotations) since 2026-12-22: the 6 of perception.md's earlier val-B hold 4
+    and 15, and mAP weighs each class alike, so a class's handful of instances swung a choice."""
     port: int = 8650
     """UDP port of the validation set's recording (loopback)."""
 
@@ -96,19 +97,25 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"val-cells: no label stage of seeds {sorted(seeds)} in {root}/cache/label")
     tasks = []
     for t, seed in labels:
+        keys = []
         for v in names:
             method, flags = variant(v)
             ft = finetune_params(
                 t, method, seed, s.epochs, s.batch_size, (weights, wdigest), {**s.finetune_flags, **flags}
             )
             tasks.append(Task("cell", {"finetune": ft, "evaluate": evaluate, "_root": root}, root))
+            keys.append(Task("finetune", ft, root).key)
+        same_runs(names, keys)
     results = runner.map(tasks, f"{len(labels)} label stages x {len(names)} variants on val-B")
     runner.close()
     box: dict[str, dict[int, float]] = {v: {} for v in names}
     for i, r in enumerate(results):
         if "val" in r:  # a failed cell is left out of its variant's pairs (runner.errors says why)
             box[names[i % len(names)]][i // len(names)] = 100 * r["val"]["box_ap50"]
-    print(f"\n{len(labels)} label stages (seeds {args.seeds}); val-B box AP@50; paired against {names[0]}:\n")
+    print(
+        f"\n{len(labels)} label stages (seeds {args.seeds}); val-B ({args.val_homes} homes) box AP@50; "
+        f"paired against {names[0]}:\n"
+    )
     print("| variant | cells | mean | against the first, 95 % t-interval |\n|---|---:|---:|---:|")
     for v in names:
         diff = "—" if v == names[0] else paired(box[v], box[names[0]])
