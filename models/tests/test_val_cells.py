@@ -25,15 +25,13 @@ def test_a_bad_variant_is_named_before_anything_runs():
 def test_two_variants_that_are_one_fine_tune_are_refused():
     label = Task("label", {"frames": 3}, "/nowhere")
 
-    def key(text):
+    def params(text):
         method, flags = variant(text)
-        return Task(
-            "finetune", finetune_params(label, method, 0, 4.0, 16, (None, "d"), flags), "/nowhere"
-        ).key
+        return finetune_params(label, method, 0, 4.0, 16, (None, "d"), flags)
 
     names = ["ours", "ours:min_support=0.1", "self-training", "self-training:min_support=0.1"]
     with pytest.raises(
         SystemExit, match=r"'self-training' and 'self-training:min_support=0\.1' are the same"
     ):
-        same_runs(names, [key(n) for n in names])
-    same_runs(names[:3], [key(n) for n in names[:3]])  # distinct runs pass
+        same_runs(names, [params(n) for n in names])
+    same_runs(names[:3], [params(n) for n in names[:3]])  # distinct runs pass

@@ -131,9 +131,7 @@ def compare(args: Args) -> Path:
                 cells[method, seed] = Task(
                     "cell", {"finetune": ft, "evaluate": evaluate, "_root": root}, root
                 )
-            same_runs(
-                methods, [Task("finetune", cells[m, seed].params["finetune"], root).key for m in methods]
-            )
+            same_runs(methods, [cells[m, seed].params["finetune"] for m in methods])
         runner.map(list(cells.values()), "fine-tune and evaluate")
     finally:
         runner.close()

@@ -132,12 +132,13 @@ def variant(text: str) -> tuple[str, dict]:
     return method, flags
 
 
-def same_runs(variants: list[str], keys: list[str]) -> None:
-    """Stops with a clear error where two variants of one label and seed are one fine-tune (``keys``, one per
-    variant): a field its method does not read (``self-training:min_support=0.1``) or that it fixes
-    (``ours-a0:alpha=0.5``) would print the same cell twice under two names."""
+def same_runs(variants: list[str], finetunes: list[dict]) -> None:
+    """Stops with a clear error where two variants of one label and seed are one fine-tune (``finetunes``,
+    their ``finetune_params``, one per variant, have one key): a field its method does not read
+    (``self-training:min_support=0.1``) or that it fixes (``ours-a0:alpha=0.5``) would print the same cell
+    twice under two names."""
     seen: dict[str, str] = {}
-    for v, k in zip(variants, keys, strict=True):
+    for v, k in zip(variants, (stage_key("finetune", f) for f in finetunes), strict=True):
         if k in seen:
             raise SystemExit(
                 f"variants {seen[k]!r} and {v!r} are the same fine-tune (a field the method does not read, "

@@ -58,8 +58,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"--scale {args.scale!r}: expected one of {', '.join(SCALES)}")
     s = SCALES[args.scale]
     names = args.variants.split(",")
-    for v in names:
-        variant(v)  # a bad method is named before the validation set is built
+    parsed = [variant(v) for v in names]  # a bad variant is named before the validation set is built
     root = str(Path(args.out_dir).resolve())
     weights = Path(args.weights).resolve()
     if not weights.is_file():
@@ -97,15 +96,16 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"val-cells: no label stage of seeds {sorted(seeds)} in {root}/cache/label")
     tasks = []
     for t, seed in labels:
-        keys = []
-        for v in names:
-            method, flags = variant(v)
-            ft = finetune_params(
+        finetunes = [
+            finetune_params(
                 t, method, seed, s.epochs, s.batch_size, (weights, wdigest), {**s.finetune_flags, **flags}
             )
-            tasks.append(Task("cell", {"finetune": ft, "evaluate": evaluate, "_root": root}, root))
-            keys.append(Task("finetune", ft, root).key)
-        same_runs(names, keys)
+            for method, flags in parsed
+        ]
+        same_runs(names, finetunes)
+        tasks += [
+            Task("cell", {"finetune": ft, "evaluate": evaluate, "_root": root}, root) for ft in finetunes
+        ]
     results = runner.map(tasks, f"{len(labels)} label stages x {len(names)} variants on val-B")
     runner.close()
     box: dict[str, dict[int, float]] = {v: {} for v in names}
